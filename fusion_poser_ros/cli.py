@@ -18,6 +18,7 @@ import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
+from .atomic import write_atomic
 from .paths import data_dir, out_dir
 
 # What a user's mistake raises (the project's errors are ValueError subclasses naming the
@@ -201,11 +202,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _write_json(path: Path, obj) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=1, default=float))
-    tmp.replace(path)
+    write_atomic(path, json.dumps(obj, indent=1, default=float))
 
 
 def main(argv: list[str] | None = None) -> int:

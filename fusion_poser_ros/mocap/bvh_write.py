@@ -45,6 +45,7 @@ import numpy as np
 
 from .. import body_model, skeleton
 from .. import rotations as rot
+from ..atomic import write_atomic
 from .bvh import P_YUP_TO_ZUP
 
 # Weight of each estimated frame axis against a child bone (weight 1) in the several-
@@ -250,9 +251,7 @@ def export_motion(path: str | Path, positions: np.ndarray, orientations: np.ndar
     out = Path(path)
     if out.parent and not out.parent.exists():
         raise FileNotFoundError(f"{out}: folder {out.parent} does not exist")
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(out)
+    write_atomic(out, text, mkdir=False)
     err = np.linalg.norm(motion.positions - p, axis=-1) * 1e3
     return BvhExport(path=out, frames=int(p.shape[0]), fps=float(fps), held_frames=held,
                      residual_mm_mean=float(err.mean()), residual_mm_max=float(err.max()),

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import time
 import warnings
 from pathlib import Path
@@ -27,6 +26,7 @@ import numpy as np
 import torch
 
 from .. import bodyframe, model_metadata, skeleton
+from ..atomic import write_atomic
 from .networks import NUM_FEATURES, NUM_JOINTS, PoseNet
 from .train import load_checkpoint, model_from_checkpoint
 
@@ -155,12 +155,7 @@ def export_model(model: PoseNet, metadata: dict, out_path: str | Path) -> Path:
     entry.key = model_metadata.METADATA_KEY
     entry.value = json.dumps(metadata, default=float)
     onnx.checker.check_model(proto)
-    out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_path.with_name(f".{out_path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(proto.SerializeToString())
-    os.replace(tmp, out_path)
-    return out_path
+    return write_atomic(out_path, proto.SerializeToString())
 
 
 def export(ckpt: str | Path, out_path: str | Path) -> dict:

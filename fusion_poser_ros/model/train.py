@@ -40,6 +40,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import BatchSampler, DistributedSampler
 
 from .. import bodyframe, config, skeleton
+from ..atomic import atomic_path
 from ..paths import out_dir as default_out_dir
 from ..progress import progress
 from ..split import SPLIT_FILE
@@ -208,10 +209,8 @@ def validate(model: PoseNet, data: D.WindowSet, settings: TrainSettings, world: 
 
 
 def atomic_save(obj: dict, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        torch.save(obj, tmp)
 
 
 def load_checkpoint(path: str | Path) -> dict:

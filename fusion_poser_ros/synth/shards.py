@@ -29,6 +29,7 @@ import numpy as np
 
 from .. import bodyframe as bf
 from .. import config as cfg
+from ..atomic import write_atomic
 from ..mocap import sanity
 from ..mocap.retarget import JointMap
 from ..mocap.sources import MocapRef, discover, load_take
@@ -120,20 +121,18 @@ def streams_shard(streams: sensors.SensorStreams, settings) -> tuple[dict[str, n
 
 
 def write_shard(path: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
     np.savez(buf, **{"meta": np.array(json.dumps(meta)), **arrays})  # type: ignore[arg-type]
-    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
-    tmp.write_bytes(buf.getvalue())
-    tmp.replace(path)
+    write_atomic(path, buf.getvalue())
 
 
 _TEMPORARY = re.compile(r"(?:.+\.npz\.(\d+)\.tmp|\..+\.(\d+)\.tmp\.npz)")
 
 
 def remove_stale_temporaries(out: Path) -> list[Path]:
-    """Remove the half-written shards (``<name>.npz.<pid>.tmp``) of writers that are gone
-    (a killed synth); a live writer's stay. Returns what was removed."""
+    """Remove the half-written shards (``.<name>.<pid>.tmp.npz``, ``atomic.temporary_path``;
+    older runs wrote ``<name>.npz.<pid>.tmp``) of writers that are gone (a killed synth); a
+    live writer's stay. Returns what was removed."""
     removed = []
     for tmp in sorted(Path(out).glob("*/*.tmp*")):
         m = _TEMPORARY.fullmatch(tmp.name)
@@ -262,10 +261,7 @@ def synthesize_shards(paths: Iterable[Path], out: Path, config_path: Path | None
     bar.close()
 
     manifest = build_manifest(metas, failures, fp, noise, seed, settings, time.monotonic() - t0)
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = out / "manifest.json.tmp"
-    tmp.write_text(json.dumps(manifest, indent=1))
-    tmp.replace(out / "manifest.json")
+    write_atomic(out / "manifest.json", json.dumps(manifest, indent=1))
     return manifest
 
 
