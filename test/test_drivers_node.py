@@ -376,7 +376,7 @@ def test_xbus_port_that_disappears_and_returns(ros, tmp_path):
 
 @pytest.mark.parametrize("params,key", [
     (["port:=/dev/null", "protocol:=xbus", "site:=head", "baud:=fast"], "'baud'"),
-    (["port:=/dev/null", "protocl:=xbus", "site:=head"], "'protocl'"),
+    (["port:=/dev/null", "protocl:=xbus", "site:=head"], "unknown parameter(s) protocl"),
 ])
 def test_malformed_parameters_stop_the_node_naming_the_key(ros, tmp_path, params, key):
     env, _ = ros

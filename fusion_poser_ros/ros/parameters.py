@@ -15,6 +15,8 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 
+from ..config import ConfigError
+
 ALWAYS_ALLOWED = ("use_sim_time", "start_type_description_service")
 
 
@@ -28,14 +30,18 @@ class ParameterSpec:
 
 
 def declare_checked(node: Node, specs) -> dict[str, Any]:
-    """Declare ``specs`` on ``node``; their values by name. ValueError names a bad key."""
+    """Declare ``specs`` on ``node``; their values by name. ConfigError (a ValueError)
+    names a bad key."""
     names = {s.name for s in specs}
+    # rclpy has no public accessor for the overrides a node was started with; its public
+    # alternative (``automatically_declare_parameters_from_overrides=True``) would have
+    # to be passed by every node's constructor. This is the one place that reads them.
     overrides = getattr(node, "_parameter_overrides", {}) or {}
     unknown = sorted(k for k in overrides if k not in names and k not in ALWAYS_ALLOWED
                      and not k.startswith("qos_overrides."))
     if unknown:
-        raise ValueError(f"node {node.get_name()}: unknown parameter(s) {', '.join(unknown)} "
-                         f"(known: {', '.join(sorted(names))})")
+        raise ConfigError(f"node {node.get_name()}: unknown parameter(s) {', '.join(unknown)} "
+                          f"(known: {', '.join(sorted(names))})")
     values = {}
     for s in specs:
         try:
@@ -43,7 +49,7 @@ def declare_checked(node: Node, specs) -> dict[str, Any]:
                 description=s.description, dynamic_typing=s.any_type,
                 read_only=s.read_only))
         except InvalidParameterTypeException as e:
-            raise ValueError(f"node {node.get_name()}: parameter {s.name}: expected "
-                             f"{type(s.default).__name__} ({s.description}): {e}") from None
+            raise ConfigError(f"node {node.get_name()}: parameter {s.name}: expected "
+                              f"{type(s.default).__name__} ({s.description}): {e}") from None
         values[s.name] = param.value
     return values

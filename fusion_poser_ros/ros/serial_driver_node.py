@@ -31,7 +31,6 @@ from typing import Any
 import rclpy
 import serial
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -43,10 +42,11 @@ from ..drivers.clock import SensorClock
 from ..drivers.samples import ImuSample, as_specific_force
 from ..drivers.settings import DriverSettings, driver_from_dict, load_live_settings
 from . import conversions
+from .parameters import ParameterSpec, declare_checked
 
 DEFAULT_NODE_NAME = "serial_driver"
 # Expected type of every parameter (float also takes an integer: `-p x:=1` is an integer).
-PARAMETERS: dict[str, str] = {
+TYPES: dict[str, str] = {
     "config": "str", "driver": "str",
     "port": "str", "protocol": "str", "baud": "int", "site": "str", "sites": "str[]",
     "sensor_ids": "int[]", "topics": "str[]", "frame_ids": "str[]",
@@ -54,6 +54,10 @@ PARAMETERS: dict[str, str] = {
     "clock_wrap_ticks": "int", "use_sensor_clock": "bool", "gravity_mps2": "float",
     "reopen_s": "float",
 }
+# Declared without a default (unset: not given) and of any type, so that only the
+# parameters set reach ``settings_from_parameters``, which checks their types.
+PARAMETERS = [ParameterSpec(k, None, f"{t} (see the node's module doc)", any_type=True)
+              for k, t in TYPES.items()]
 _SCALARS = ("orientation_stddev_deg", "acceleration_stddev_mps2", "clock_wrap_ticks",
             "use_sensor_clock", "gravity_mps2", "reopen_s", "port", "protocol", "baud")
 STATUS_PERIOD_S = 1.0
@@ -61,8 +65,8 @@ STALE_S = 1.0            # no sample for this long on an open port: WARN
 
 
 def _typed(key: str, value: Any) -> Any:
-    """``value`` if it has the type PARAMETERS[key] names; ConfigError naming key otherwise."""
-    want = PARAMETERS[key]
+    """``value`` if it has the type TYPES[key] names; ConfigError naming key otherwise."""
+    want = TYPES[key]
     ok = {
         "str": lambda v: isinstance(v, str),
         "int": lambda v: isinstance(v, int) and not isinstance(v, bool),
@@ -162,16 +166,7 @@ class SerialDriverNode(Node):
     # ------------------------------------------------------------------ parameters
 
     def _read_parameters(self) -> DriverSettings:
-        dynamic = ParameterDescriptor(dynamic_typing=True)
-        for key in PARAMETERS:
-            self.declare_parameter(key, None, dynamic)
-        overrides = set(getattr(self, "_parameter_overrides", {}))
-        unknown = sorted(k for k in overrides - set(self._parameters)
-                         if not k.startswith("qos_overrides."))
-        if unknown:
-            raise config.ConfigError(f"parameter {unknown[0]!r}: unknown (known: "
-                                     f"{', '.join(PARAMETERS)})")
-        values = {k: self.get_parameter(k).value for k in PARAMETERS}
+        values = declare_checked(self, PARAMETERS)
         return settings_from_parameters({k: v for k, v in values.items() if v is not None},
                                         self.get_name())
 
