@@ -16,7 +16,7 @@ spline:
   drop_held_frames: true         # CMU holds frames (06_02: 81 repeated): bridge them instead
   positions: spline              # ground-truth joint positions: spline | linear
 
-# Sensor sites (paper sec. 3 / SPEC sec. 3). point = along * (bone to its child) + offset_m.
+# Sensor sites (paper sec. 3). point = along * (bone to its child) + offset_m.
 # mounting_deg: rotation vector of the sensor axes in the bone frame (nominal strapping).
 sites:
   head:                          # on the headset's front, above the eyes
@@ -72,8 +72,8 @@ profiles:
     # Game rotation vector has no absolute heading: each session's IMU world is turned by
     # an unknown yaw against the tracker's world (what eq. 7 calibrates).
     imu_world_yaw_deg: 180.0
-    # Residual sensor-to-bone error after T-pose calibration: "a few degrees per sensor per
-    # session" (SPEC sec. 6; no single datasheet number exists). RMS rotation angle.
+    # Residual sensor-to-bone error after T-pose calibration: a few degrees per sensor per
+    # session (no single datasheet number exists). RMS rotation angle.
     mounting_error_deg: 3.0
     # CEVA BNO080/BNO085 datasheet 1000-3927, game rotation vector: dynamic error 2.5 deg,
     # static 1.5 deg (roll/pitch). Dynamic, since the people move. Correlation time 2 s is an
@@ -106,11 +106,11 @@ profiles:
     # floor-height error that biases head height.
     tracker_offset_xy_m: 0.005
     tracker_floor_offset_m: 0.017
-    # Tracking loss "of a fraction of a second" (SPEC sec. 6; Niehorster 2017 observed brief
+    # Tracking loss of a fraction of a second (Niehorster 2017 observed brief
     # losses). Rate is an assumption: one loss every 30 s.
     tracker_dropouts_per_min: 2.0
     tracker_dropout_s: [0.1, 0.5]
-    # Timing: per-sensor clock offset and jitter "of a few milliseconds" (SPEC sec. 6);
+    # Timing: per-sensor clock offset and jitter of a few milliseconds;
     # a BLE link delivers samples on a connection interval of >= 7.5 ms (Bluetooth Core spec).
     clock_offset_ms: 5.0
     timing_jitter_ms: 2.0

@@ -389,7 +389,7 @@ def body_frame_features(streams, calibration: Calibration | None = None,
     (pass ``settings.calibration_s``).
 
     Inputs live in T(t) built from what a live system has: the heading of the calibrated
-    pelvis IMU (eq. 8-9). Targets live in T(t) of the recorded root (SPEC sec. 7). The
+    pelvis IMU (eq. 8-9). Targets live in T(t) of the recorded root. The
     difference between the two is the rig's heading error, which the model must live with.
     """
     calib = calibration or stream_calibration(streams, calibration_s)

@@ -1,4 +1,4 @@
-"""Metric functions (evaluation/metrics.py) against hand-computed cases (SPEC sec. 7)."""
+"""Metric functions (evaluation/metrics.py) against hand-computed cases."""
 
 from __future__ import annotations
 

@@ -30,7 +30,7 @@ class SensorSettings:
     """One IMU on a port: its body site, and where its samples are published."""
 
     site: str
-    topic: str | None = None        # null: imu/<site>/data (SPEC sec. 5)
+    topic: str | None = None        # null: imu/<site>/data (ros/topics.py)
     frame_id: str | None = None     # null: imu_<site>
 
     @property

@@ -1,7 +1,7 @@
 """Core values <-> ROS messages: the one module where quaternion order flips.
 
-Inside the core quaternions are numpy (w, x, y, z); geometry_msgs/Quaternion is (x, y, z, w)
-(SPEC sec. 2). Every node, driver and bag tool converts through the functions here.
+Inside the core quaternions are numpy (w, x, y, z); geometry_msgs/Quaternion is (x, y, z, w).
+Every node, driver and bag tool converts through the functions here.
 Times: float seconds <-> builtin_interfaces/Time.
 """
 

@@ -1,4 +1,4 @@
-"""Default topic and frame names of the rig and the estimator (SPEC sec. 5), in one place.
+"""Default topic and frame names of the rig and the estimator (docs/ros.md), in one place.
 
 Relative names resolve in the node's namespace, so several bodies run side by side under
 namespaces; every name is remappable (``--ros-args -r``). Bags store fully qualified names

@@ -88,7 +88,7 @@ def draw_session(profile: NoiseProfile, num_sites: int,
     if p.imu_world_yaw_deg:
         yaw = float(rng.uniform(-p.imu_world_yaw_deg, p.imu_world_yaw_deg) * DEG)
         yaw = float(np.arctan2(np.sin(yaw), np.cos(yaw)))
-    # Residual sensor-to-bone error: "a few degrees per sensor per session" (SPEC sec. 6).
+    # Residual sensor-to-bone error: a few degrees per sensor per session.
     mounting = random_rotations(rng, p.mounting_error_deg * DEG, num_sites)
     # BNO080/BNO085 datasheet 1000-3927 (game rotation vector): heading drift 0.5 deg/min;
     # used as the std of a constant drift rate per sensor.
@@ -96,7 +96,7 @@ def draw_session(profile: NoiseProfile, num_sites: int,
     # BNO080/BNO085 datasheet 1000-3927: accelerometer accuracy 0.3 m/s^2, here the RMS
     # magnitude of a constant bias vector, i.e. 0.3 / sqrt(3) per axis.
     bias = _normal(rng, p.acc_bias_mps2 / np.sqrt(3.0), (num_sites, 3))
-    # Clock offsets "of a few milliseconds" (SPEC sec. 6).
+    # Clock offsets of a few milliseconds.
     clock = _normal(rng, p.clock_offset_ms * 1e-3, (num_sites,))
     tracker_clock = float(_normal(rng, p.clock_offset_ms * 1e-3, (1,))[0])
     # Sansone et al. 2021 (SteamVR 1.0, doi:10.1007/s10055-021-00584-5): accuracy
@@ -112,8 +112,8 @@ def sample_times(times: np.ndarray, errors: SessionErrors, profile: NoiseProfile
     """True times the samples describe: (T, S) for the IMUs and (T,) for the tracker.
 
     Sample i is stamped t_i (the model clock) but was taken at t_i + clock offset + jitter,
-    clipped to [lo, hi] (the span of the source take). Jitter: "a few milliseconds"
-    (SPEC sec. 6); a BLE link delivers on a connection interval of >= 7.5 ms.
+    clipped to [lo, hi] (the span of the source take). Jitter: a few milliseconds; a BLE
+    link delivers on a connection interval of >= 7.5 ms.
     """
     t = np.asarray(times, dtype=np.float64)
     s = errors.clock_offset.shape[0]
@@ -213,8 +213,8 @@ def dropout_mask(rng: np.random.Generator, profile: NoiseProfile, rate_hz: float
     """(n,) True where the head tracker has lost tracking.
 
     Losses arrive as a Poisson process (``tracker_dropouts_per_min``) and last
-    U(tracker_dropout_s) seconds each: "a fraction of a second" (SPEC sec. 6; Niehorster et
-    al. 2017 saw brief losses on the HTC Vive). The rate is an assumption.
+    U(tracker_dropout_s) seconds each: a fraction of a second (Niehorster et al. 2017 saw
+    brief losses on the HTC Vive). The rate is an assumption.
     """
     lost = np.zeros(n, dtype=bool)
     if not profile.tracker_dropouts_per_min or n == 0:

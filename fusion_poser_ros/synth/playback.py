@@ -1,8 +1,8 @@
 """A take as the time-ordered sample stream of a live rig (IMUs and tracker at their own rates).
 
 The mocap player node publishes these samples in real time and ``synth --bag`` writes them
-into a bag. A rig's IMUs and head tracker run at different rates (SPEC sec. 5: 60 Hz and
-72 Hz by default), so the take is synthesized twice, once per rate, from the same random
+into a bag. A rig's IMUs and head tracker run at different rates (60 Hz and 72 Hz by
+default), so the take is synthesized twice, once per rate, from the same random
 generator state: the session's errors (IMU world heading, mounting errors, tracker offset)
 are drawn first and are therefore the same in both, as they would be on one rig.
 """
