@@ -53,4 +53,26 @@ inputs:
 # was 5.8 / 4.0 / 3.6 / 3.6 / 3.7 cm for 0.03 / 0.1 / 0.3 / 0.6 / 1.0 (docs/results.md).
 # 0.3: as accurate as 0.6, smoother, and a smaller step when the tracker comes back.
 smoothing_alpha: 0.3
+
+# One rigid skeleton per user (runtime/rigid_body.py): every published form (BodyPose,
+# TF, JointState through robot_description, markers) is FK of the orientations through
+# these bones. positions: fit (P2's rotations, arm and leg bones turned to point at P1's
+# elbows, wrists, knees and ankles), fk (P2's rotations alone) or network (P1/P2 as
+# predicted, not rigid). docs/results.md compares them.
+skeleton:
+  positions: fit
+  bones: network                 # without a bone file: the network's reading of the body
+                                 # at calibration | standing_height (default body, scaled)
+  bones_file: null               # the user's measured bones, YAML joint -> [x, y, z] m
+
+# Causal One Euro filter on the body-frame pose before the skeleton is made rigid
+# (runtime/output_filter.py): cutoff = min_cutoff_hz + beta * speed (m/s, rad/s). On the
+# validation sample (benchmarks/bench_filter.py, docs/results.md) 1.0 / 2.0 takes jitter
+# from 5.4x the truth's to 2.1x for 31 ms of lag and 2.7 % MPJPE; lower min_cutoff_hz is
+# smoother and later, higher beta follows fast motion sooner.
+output_filter:
+  enabled: true
+  min_cutoff_hz: 1.0
+  beta: 2.0
+  d_cutoff_hz: 1.0
 threads: 1                       # ONNX Runtime intra-op threads (0: its default)

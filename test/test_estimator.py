@@ -39,7 +39,10 @@ def synth():
 
 @pytest.fixture(scope="module")
 def est_settings():
-    return load_estimator_settings()
+    """The configured estimator, publishing the (tiny) model's pose as it is: these tests
+    are about inputs, states and eq. 7-11; the rigid skeleton is test_rigid_body's."""
+    s = load_estimator_settings()
+    return s.replaced(skeleton=dataclasses.replace(s.skeleton, positions="network"))
 
 
 @pytest.fixture(scope="module")

@@ -58,6 +58,7 @@ class EvalOptions:
     estimator_config: Path | None = None
     json_path: Path | None = None         # a copy of metrics.json
     bones: dict[str, float] | None = None  # every take on other bones (body_shape factors)
+    user_bones: str = "standing"          # the rigid skeleton's bones: standing | take
     quiet: bool = False
 
 
@@ -111,13 +112,15 @@ def evaluate(options: EvalOptions) -> dict:
                      synth_config=str(o.synth_config) if o.synth_config else None,
                      estimator_config=str(o.estimator_config) if o.estimator_config else None,
                      joint_map=str(o.joint_map) if o.joint_map else None,
-                     bones=bone_factors(o.bones))
+                     bones=bone_factors(o.bones), user_bones=o.user_bones)
     info = {"model": model_summary(model)}          # also refuses a file without metadata
     check_model_fits(cfg)                           # once, not once per take
     refs = select_refs(o.split, o.data, o.limit, o.takes)
     if not refs:
         raise ValueError(f"no takes to evaluate ({'split ' + o.split if o.split else ''}"
                          f"{' in ' + str(o.data) if o.data else ''})")
+    if o.user_bones not in ("standing", "take"):
+        raise ValueError(f"user_bones must be 'standing' or 'take', got {o.user_bones!r}")
     if o.standing not in ("session", "take"):
         raise ValueError(f"standing must be 'session' or 'take', got {o.standing!r}")
     if o.standing == "session":
@@ -133,7 +136,7 @@ def evaluate(options: EvalOptions) -> dict:
         "takes_selected": len(refs), "out": str(out), "resumed": resumed,
         "failed": len(failures), "calibrate": cfg.calibrate, "stamps": cfg.stamps,
         "fingerprint": fingerprint(cfg), "standing": o.standing,
-        "bones": dict(cfg.bones),
+        "bones": dict(cfg.bones), "user_bones": cfg.user_bones,
         "standing_heights_m": dict(cfg.standing_heights),
         "date": time.strftime("%Y-%m-%d %H:%M:%S %z"),
         "elapsed_s": time.monotonic() - t0,
@@ -207,6 +210,9 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--bones", metavar="GROUP=F,...", help="every take on other bones: "
                    "factors of size, legs, feet, hips, torso, head, shoulders, arms "
                    "(e.g. legs=1.12): error growth for other body proportions")
+    p.add_argument("--user-bones", choices=("standing", "take"), default="standing",
+                   help="bones of the rigid skeleton: the default scaled to the standing "
+                   "height (a user without a bone file), or each take's own (a user with one)")
     return p
 
 
@@ -218,7 +224,8 @@ def run_args(args: argparse.Namespace) -> int:
         model=args.model, split=split, noise=args.noise, out=args.out, data=args.data,
         joint_map=args.joint_map, limit=args.limit, takes=args.takes, standing=args.standing,
         seed=args.seed, jobs=args.jobs, plots=not args.no_plots, synth_config=args.config,
-        estimator_config=args.estimator_config, json_path=args.json)
+        estimator_config=args.estimator_config, json_path=args.json,
+        user_bones=args.user_bones)
     try:
         options.bones = parse_bones(args.bones)
         doc = evaluate(options)

@@ -59,6 +59,10 @@ class EvalConfig:
     # Every take on other bones (synth/body_shape.py factors, e.g. (("legs", 1.12),)):
     # how much the error grows for a person with other proportions than the training data's.
     bones: tuple[tuple[str, float], ...] = ()
+    # The bones the estimator's rigid skeleton uses: "standing" the default scaled to the
+    # standing height (what a user without a bone file gets), "take" the take's own
+    # skeleton (a user who measured their bones: the estimator's bones_file).
+    user_bones: str = "standing"
 
 
 def _file_digest(path: str | None) -> str | None:
@@ -80,6 +84,8 @@ def fingerprint(cfg: EvalConfig) -> str:
     }
     if cfg.bones:
         blob["bones"] = [[k, v] for k, v in cfg.bones]
+    if cfg.user_bones != "standing":
+        blob["user_bones"] = cfg.user_bones
     return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -187,7 +193,8 @@ def evaluate_take(ref, cfg: EvalConfig) -> tuple[dict, dict]:
     if standing is not None:
         est_settings = est_settings.replaced(calibration=dataclasses.replace(
             est_settings.calibration, standing_height_m=standing))
-    est = Estimator(est_settings, model=cfg.model)
+    est = Estimator(est_settings, model=cfg.model,
+                    bones=take.offsets if cfg.user_bones == "take" else None)
     pred, truth = run_take(est, streams, stamps=cfg.stamps, calibrate=cfg.calibrate)
     if pred.num_frames == 0:
         why = est.calibration.reason if est.calibration is not None else "no calibration"

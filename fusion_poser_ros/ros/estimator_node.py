@@ -57,9 +57,10 @@ PARAMETERS = (
     ParameterSpec("head_tracker_frame", "hmd", "the tracked frame on /tf (source tf)"),
     ParameterSpec("publish_skeleton_tf", False, "TF for every joint, not only the root"),
     ParameterSpec("publish_markers", True, "visualization_msgs/MarkerArray on body/markers"),
-    ParameterSpec("bone_offsets_file", "", "the user's bones for the URDF: YAML joint -> "
-                  "[x, y, z] m (empty: the default skeleton scaled to the standing height "
-                  "measured at calibration)"),
+    ParameterSpec("bone_offsets_file", "", "the user's bones (the skeleton of every pose "
+                  "and of robot_description): YAML joint -> [x, y, z] m (empty: the "
+                  "config's skeleton.bones_file, else the bones measured at calibration: "
+                  "skeleton.bones)"),
     ParameterSpec("user", "", "whose calibration is saved and reloaded (empty: body_<id>, "
                   "so bodies side by side keep their own)"),
     ParameterSpec("calibration_dir", "", "where calibrations are kept (empty: "
@@ -97,7 +98,9 @@ class EstimatorNode(Node):
         if source not in ("topic", "tf"):
             raise ValueError(f"parameter head_tracker_source: 'topic' or 'tf', got {source!r}")
         settings = load_estimator_settings(p["config"] or None)
-        self.estimator = Estimator(settings, model=p["model"] or None)
+        self.bones_file = str(p["bone_offsets_file"])
+        self.estimator = Estimator(settings, model=p["model"] or None, bones=(
+            body_model.load_bone_offsets(self.bones_file) if self.bones_file else None))
         # Callbacks run on one executor thread; the lock guards the estimator against a
         # multi-threaded executor chosen by whoever composes this node.
         self.lock = threading.Lock()
@@ -156,10 +159,7 @@ class EstimatorNode(Node):
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pub_urdf = self.create_publisher(String, topics.BODY_ROBOT_DESCRIPTION, latched)
-        self.bones_file = str(p["bone_offsets_file"])
-        self.bones = (body_model.load_bone_offsets(self.bones_file) if self.bones_file
-                      else None)
-        self._urdf_height = math.nan           # standing height the URDF is scaled to
+        self._urdf_bones: np.ndarray | None = None     # the bones robot_description has
         self._publish_urdf()
         self.create_service(Trigger, "~/calibrate", self._on_calibrate,
                             callback_group=self.service_group)
@@ -425,19 +425,12 @@ class EstimatorNode(Node):
         return response
 
     def _publish_urdf(self) -> None:
-        """robot_description (latched): the configured bones, or the default ones scaled to
-        the calibrated standing height (republished after each calibration that changes it)."""
-        bones = self.bones
-        if bones is None and self.estimator.calibrated:
-            standing = self.estimator.calibration_state()["standing_height_m"]
-            if standing == self._urdf_height:
-                return
-            try:
-                bones = body_model.scaled_offsets(standing)
-            except ValueError as e:
-                self.get_logger().warning(f"URDF stays the default: {e}")
-                return
-            self._urdf_height = standing
+        """robot_description (latched): the estimator's bones, which every pose is FK
+        through (republished when a calibration changes them)."""
+        bones = self.estimator.bones
+        if self._urdf_bones is not None and np.array_equal(bones, self._urdf_bones):
+            return
+        self._urdf_bones = bones
         self.pub_urdf.publish(String(data=body_model.urdf_xml(bones)))
 
     def _maybe_save_calibration(self) -> None:
@@ -446,8 +439,7 @@ class EstimatorNode(Node):
         if fresh and self.estimator.calibrated:
             self._saved_report = rep
             self._save_calibration()
-            if not self.bones_file:
-                self._publish_urdf()
+            self._publish_urdf()
 
     def _save_calibration(self) -> None:
         state = self.estimator.calibration_state()
@@ -471,8 +463,7 @@ class EstimatorNode(Node):
             return
         self.get_logger().info(f"loaded the calibration of {path.stem} from {path} "
                                f"(saved {state.get('saved_at', '?')})")
-        if not self.bones_file:
-            self._publish_urdf()
+        self._publish_urdf()
 
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self._warned:

@@ -116,13 +116,32 @@ def realign_heading(calib: bf.Calibration, tracker_q: np.ndarray, head_imu_q: np
 
 
 def calibration_state(calib: bf.Calibration, standing_height_m: float, pose: str,
-                      quality: float, model_name: str) -> dict:
-    """A calibration as plain data (JSON-ready)."""
-    return {"phi_rad": float(calib.phi),
-            "offsets_wxyz": {name: [float(v) for v in q] for name, q in
-                             zip(skeleton.SENSOR_SITES, calib.offsets, strict=True)},
-            "standing_height_m": float(standing_height_m),
-            "pose": pose, "quality": float(quality), "model": model_name}
+                      quality: float, model_name: str, bones: np.ndarray | None = None
+                      ) -> dict:
+    """A calibration as plain data (JSON-ready); ``bones`` (21, 3) the user's, if measured."""
+    out = {"phi_rad": float(calib.phi),
+           "offsets_wxyz": {name: [float(v) for v in q] for name, q in
+                            zip(skeleton.SENSOR_SITES, calib.offsets, strict=True)},
+           "standing_height_m": float(standing_height_m),
+           "pose": pose, "quality": float(quality), "model": model_name}
+    if bones is not None:
+        out["bones_m"] = {name: [float(v) for v in b]
+                          for name, b in zip(skeleton.JOINTS, bones, strict=True)}
+    return out
+
+
+def bones_from_state(state: dict) -> np.ndarray | None:
+    """The user's (21, 3) bones of ``calibration_state``'s data (None if it has none);
+    ValueError naming the bad key."""
+    if "bones_m" not in state:
+        return None
+    try:
+        b = np.array([state["bones_m"][name] for name in skeleton.JOINTS], dtype=np.float64)
+    except (KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"calibration: bones_m: missing or malformed joint {e}") from None
+    if b.shape != (skeleton.NUM_JOINTS, 3) or not np.isfinite(b).all():
+        raise ValueError("calibration: bones_m must be [x, y, z] metres per joint")
+    return b
 
 
 def calibration_from_state(state: dict) -> tuple[bf.Calibration, float]:

@@ -56,9 +56,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import body_model, skeleton
 from .. import bodyframe as bf
 from .. import rotations as rot
-from .. import skeleton
 from . import calibration as cal
 from .calibration import CalibrationReport
 from .estimates import PoseEstimate, SensorHealth, State
@@ -74,7 +74,9 @@ from .model_session import (  # noqa: F401 - re-exported: the estimator's model 
     open_session,
     read_model_metadata,
 )
+from .output_filter import PoseFilter
 from .resample import SampleStream, interpolate
+from .rigid_body import rigid_pose
 from .root_filter import RootFilter
 from .settings import EstimatorSettings, load_estimator_settings
 
@@ -99,10 +101,12 @@ class Estimator:
     ``config/estimator.yaml``. model: overrides the settings' model path. Raises
     ``ModelMismatchError`` (a ValueError) for a model that does not fit the settings and
     ``FileNotFoundError`` for a missing model; after construction nothing raises on data.
+    bones: the user's (21, 3) bones, overriding ``skeleton.bones_file``; with neither, the
+    default skeleton scaled to the calibrated standing height (``bones``).
     """
 
     def __init__(self, settings: EstimatorSettings | str | Path | None = None,
-                 model: str | Path | None = None):
+                 model: str | Path | None = None, bones: np.ndarray | None = None):
         if settings is None or isinstance(settings, (str, Path)):
             settings = load_estimator_settings(settings)
         self.settings = settings
@@ -110,6 +114,11 @@ class Estimator:
                                    settings)
         self.model_path = self._model.path
         self.model_info = self._model.info
+        if bones is None and settings.bones_path() is not None:
+            bones = body_model.load_bone_offsets(settings.bones_path())
+        self._given_bones = None if bones is None else body_model.checked_offsets(bones)
+        self._scaled: tuple[float, np.ndarray] | None = None   # (standing, bones) cache
+        self._network_bones: np.ndarray | None = None          # measured at calibration
 
         s = settings
         self.rate_hz = s.rate_hz
@@ -148,6 +157,7 @@ class Estimator:
         self._calib_frames: list[_Frame] = []
         self._calib_note = ""
         self._root = RootFilter(self.dt, s.smoothing_alpha)
+        self._smooth = PoseFilter(s.output_filter, self.dt)
         self._jump_size = 0.0
         self._timeline_note = ""
         self._state = State.WAITING
@@ -155,6 +165,25 @@ class Estimator:
         self._reset_timeline("")
 
     # -- public API ----------------------------------------------------------------------
+
+    @property
+    def bones(self) -> np.ndarray:
+        """The user's bones (21, 3) every pose is FK through (the published URDF's): the
+        given ones; else (``skeleton.bones``) the network's reading of this body at
+        calibration, or the default skeleton scaled to the calibrated standing height
+        (that too until calibrated, or for an implausible height)."""
+        if self._given_bones is not None:
+            return self._given_bones
+        if self._network_bones is not None:
+            return self._network_bones
+        h = self._standing
+        if self._scaled is None or self._scaled[0] != h:
+            try:
+                b = body_model.scaled_offsets(h)
+            except ValueError:
+                b = body_model.DEFAULT_BONE_OFFSETS
+            self._scaled = (h, b)
+        return self._scaled[1]
 
     @property
     def calibrated(self) -> bool:
@@ -267,11 +296,15 @@ class Estimator:
         if self._calib is not None or not self._calib_frames:
             return None
         k = self._next_frame - 1 if self._next_frame is not None else 0
-        report, calib = self._calibrate(self._calib_frames, k)
+        frames = list(self._calib_frames)
+        report, calib = self._calibrate(frames, k)
         self._calib_frames.clear()
         self.calibration = report
         if calib is not None:
             self._calib, self._standing, self._calib_note = calib, report.standing_height_m, ""
+            self._measure_bones(frames)
+            for f in self._frames.values():
+                f.features = None
         return report
 
     def reset_heading(self, seconds: float = 0.5) -> tuple[bool, str]:
@@ -308,11 +341,14 @@ class Estimator:
         return cal.calibration_state(
             self._calib, self._standing,
             rep.pose if rep is not None else self.settings.calibration.pose,
-            rep.quality if rep is not None else math.nan, self.model_path.name)
+            rep.quality if rep is not None else math.nan, self.model_path.name,
+            self._network_bones)
 
     def load_calibration_state(self, state: dict) -> None:
         """Use a calibration saved by ``calibration_state``; ValueError naming the bad key."""
-        self._calib, self._standing = cal.calibration_from_state(state)
+        calib, standing = cal.calibration_from_state(state)
+        bones = cal.bones_from_state(state)
+        self._calib, self._standing, self._network_bones = calib, standing, bones
         self._calib_frames.clear()
         self._calib_note = ""
         for f in self._frames.values():
@@ -327,6 +363,7 @@ class Estimator:
     def reset(self) -> None:
         """Forget everything but the counters: back to waiting, calibration to be redone."""
         self._calib = None
+        self._network_bones = None
         self.calibration = None
         for s in self._streams:
             s.clear()
@@ -517,7 +554,8 @@ class Estimator:
             if self._calib_note:
                 note += f" ({self._calib_note})"
             return State.CALIBRATING, note
-        report, calib = self._calibrate(self._calib_frames, k)
+        frames = list(self._calib_frames)
+        report, calib = self._calibrate(frames, k)
         self._calib_frames.clear()
         self.calibration = report
         if calib is None:
@@ -526,6 +564,7 @@ class Estimator:
         self._calib = calib
         self._standing = report.standing_height_m
         self._calib_note = ""
+        self._measure_bones(frames)
         for f in self._frames.values():
             f.features = None
         return State.CALIBRATING, f"calibrated (quality {report.quality:.2f})"
@@ -534,6 +573,31 @@ class Estimator:
                    ) -> tuple[CalibrationReport, bf.Calibration | None]:
         return cal.calibrate(np.stack([f.imu_q for f in frames]),
                              np.stack([f.tracker for f in frames]), self.settings, k)
+
+    def _measure_bones(self, frames: list[_Frame]) -> None:
+        """``skeleton.bones: network``: the median bone vectors of the network's poses over
+        the calibration frames (up to 10 windows inside them), so the rigid skeleton
+        has the proportions the network reads from this body (docs/results.md)."""
+        self._network_bones = None
+        if self.settings.skeleton.bones != "network" or self._given_bones is not None:
+            return
+        self._compute_features(frames)
+        x = np.stack([f.features for f in frames])
+        n = len(frames)
+        inside = range(-self._past, n - self.lookahead)    # windows within the frames
+        picks = inside if len(inside) else range(n)
+        pos, rots = [], []
+        for i in picks[::max(1, len(picks) // 10)]:
+            try:
+                p, _, m = self._model.run(x[np.clip(i + self.offsets, 0, n - 1)], self._standing)
+            except Exception:  # noqa: BLE001 - a failing model is reported by _pose
+                return
+            if np.isfinite(p).all() and np.isfinite(m).all():
+                pos.append(p)
+                rots.append(rot.from_matrix(nearest_rotation(m)))
+        if pos:
+            self._network_bones = body_model.bone_offsets_from_positions(np.stack(pos),
+                                                                         np.stack(rots))
 
     # -- inference and the global root ---------------------------------------------------
 
@@ -608,7 +672,8 @@ class Estimator:
             self._root.reset()
             return PoseEstimate(stamp=stamp, frame=c, state=State.LOST,
                                 reason="model output not finite")
-        q_body = rot.from_matrix(nearest_rotation(mats))
+        q_body, pos = self._smooth.step(c, rot.from_matrix(nearest_rotation(mats)), pos)
+        q_body, pos = rigid_pose(self.settings.skeleton.positions, q_body, pos, self.bones)
 
         frame = self._frames[c]
         theta = frame.yaw                                           # eq. 9

@@ -16,10 +16,12 @@ import numpy as np
 
 from .. import config, skeleton
 from .. import rotations as rot
+from .output_filter import OutputFilterSettings
 
 DEFAULT_PATH = config.CONFIG_DIR / "estimator.yaml"
 CALIBRATION_POSES = ("nominal", "tpose", "npose")
 ACCELERATION_KINDS = ("specific_force", "free")
+BONE_SOURCES = ("network", "standing_height")
 
 
 @dataclass
@@ -100,6 +102,20 @@ class InputSettings:
 
 
 @dataclass
+class SkeletonSettings:
+    """How the published skeleton is made one rigid body (``runtime.rigid_body``)."""
+
+    positions: str = "fit"               # network | fk | fit (rigid_body.SKELETON_MODES)
+    # Where the user's bones come from without a bone file: "network", the median bones of
+    # the network's poses over the calibration frames (its reading of this body);
+    # "standing_height", the default skeleton scaled to the calibrated standing height.
+    bones: str = "network"
+    # The user's measured bones: YAML joint -> [x, y, z] (body_model.load_bone_offsets),
+    # relative to this file's folder; overrides ``bones``.
+    bones_file: str | None = None
+
+
+@dataclass
 class EstimatorSettings:
     model: str = "../models/fusion_poser.onnx"   # relative to this file's folder
     rate_hz: float = 30.0
@@ -111,6 +127,8 @@ class EstimatorSettings:
     timeouts: TimeoutSettings = field(default_factory=TimeoutSettings)
     inputs: InputSettings = field(default_factory=InputSettings)
     smoothing_alpha: float = 0.3     # eq. 11 (paper: 0.1; config/estimator.yaml says why)
+    skeleton: SkeletonSettings = field(default_factory=SkeletonSettings)
+    output_filter: OutputFilterSettings = field(default_factory=OutputFilterSettings)
     threads: int = 1                 # ONNX Runtime intra-op threads
     source: str | None = config.source_field()   # the file read (relative paths, messages)
 
@@ -133,12 +151,20 @@ class EstimatorSettings:
         paths and error messages keep working)."""
         return dataclasses.replace(self, **changes)
 
-    def model_path(self) -> Path:
-        """The model file; a relative path is taken from the settings file's folder."""
-        p = Path(self.model)
+    def _from_here(self, name: str) -> Path:
+        """A path named in the settings file: a relative one is from the file's folder."""
+        p = Path(name)
         if p.is_absolute() or self.source is None:
             return p
         return Path(self.source).parent / p
+
+    def model_path(self) -> Path:
+        return self._from_here(self.model)
+
+    def bones_path(self) -> Path | None:
+        """The user's bone file, None if the bones come from the standing height."""
+        b = self.skeleton.bones_file
+        return None if b is None else self._from_here(b)
 
     def check(self, where: str = "estimator") -> None:
         err = config.ConfigError
@@ -190,6 +216,16 @@ class EstimatorSettings:
             raise err(f"{where}.inputs.unit_tolerance: must be in (0, 1)")
         if not 0 <= self.smoothing_alpha <= 1:
             raise err(f"{where}.smoothing_alpha: must be in [0, 1]")
+        from .rigid_body import SKELETON_MODES
+
+        if self.skeleton.positions not in SKELETON_MODES:
+            raise err(f"{where}.skeleton.positions: expected one of {SKELETON_MODES}, "
+                      f"got {self.skeleton.positions!r}")
+        if self.skeleton.bones not in BONE_SOURCES:
+            raise err(f"{where}.skeleton.bones: expected one of {BONE_SOURCES}, "
+                      f"got {self.skeleton.bones!r}")
+        for problem in self.output_filter.check(f"{where}.output_filter"):
+            raise err(problem)
         if self.threads < 0:
             raise err(f"{where}.threads: must be >= 0 (0: ONNX Runtime's default)")
 
