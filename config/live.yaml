@@ -6,10 +6,11 @@
 # Every site of the skeleton (head, pelvis, left_wrist, right_wrist, left_leg, right_leg)
 # must be served by exactly one sensor below.
 
-body_id: "1"                     # frames are prefixed body_<id> (SPEC sec. 5)
+body_id: "1"                     # frames are prefixed body_<id> (docs/ros.md)
 tracking_frame: tracking         # the head tracker's world frame, z up
-estimator_config: estimator.yaml # relative to this file's folder; its site topics must
-                                 # match the topics published here
+# Relative to this file's folder; its site topics must match the topics published here.
+# The low-latency model: a pose as soon as its own frame is in.
+estimator_config: estimator_low_latency.yaml
 
 head_tracker:
   source: topic                  # topic: geometry_msgs/PoseStamped | tf: a frame on /tf

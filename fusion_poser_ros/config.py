@@ -116,13 +116,43 @@ def from_dict(cls: type[T], data: dict, where: str = "config") -> T:
         raise ConfigError(f"{where}: {e}") from None
 
 
+EXTENDS = "extends"
+
+
+def _merged(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) \
+            else v
+    return out
+
+
+def read_yaml(path: Path, seen: tuple[Path, ...] = ()) -> Any:
+    """A settings file's data. A top-level ``extends: other.yaml`` (relative to the file's
+    folder) takes that file's data and sets this one's keys over it (mappings merged key by
+    key, anything else replaced), so a variant names only what differs."""
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{path}: not valid YAML: {e}") from None
+    if not isinstance(data, dict) or EXTENDS not in data:
+        return data
+    base_name = data.pop(EXTENDS)
+    if not isinstance(base_name, str):
+        raise ConfigError(f"{path}: {EXTENDS}: expected a file name, got {base_name!r}")
+    base_path = (path.parent / base_name).resolve()
+    if base_path in seen or base_path == path.resolve():
+        raise ConfigError(f"{path}: {EXTENDS}: {base_name} extends itself")
+    base = read_yaml(base_path, seen + (path.resolve(),))
+    if not isinstance(base, dict):
+        raise ConfigError(f"{base_path}: expected a mapping (extended by {path})")
+    return _merged(base, data)
+
+
 def load(cls: type[T], path: str | Path, section: str | None = None) -> T:
     """Load ``path`` (or one top-level ``section`` of it) into dataclass ``cls``."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{path}: not valid YAML: {e}") from None
+    data = read_yaml(path)
     where = str(path)
     if section is not None:
         if section not in data:

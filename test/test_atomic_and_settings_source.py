@@ -42,3 +42,28 @@ def test_settings_record_their_file_in_a_declared_field(tmp_path):
     bad.write_text(src.read_text() + "\nsource: elsewhere.yaml\n")
     with pytest.raises(config.ConfigError, match="unknown key 'source'"):
         load_estimator_settings(bad)
+
+
+def test_a_settings_file_extends_another_naming_only_what_differs(tmp_path):
+    """config/estimator_low_latency.yaml is estimator.yaml with another model and window;
+    mappings merge key by key, a loop or a non-mapping base is refused naming the files."""
+    from fusion_poser_ros.config import ConfigError
+    from fusion_poser_ros.runtime.settings import DEFAULT_PATH, load_estimator_settings
+
+    low = load_estimator_settings(DEFAULT_PATH.parent / "estimator_low_latency.yaml")
+    base = load_estimator_settings()
+    assert low.window_offsets == [-15, -10, -7, -4, -2, -1, 0]
+    assert low.model_path().name == "fusion_poser_low_latency.onnx"
+    assert low.sites == base.sites and low.output_filter == base.output_filter
+    (tmp_path / "a.yaml").write_text(f"extends: {DEFAULT_PATH}\noutput_filter:\n  beta: 7.0\n")
+    a = load_estimator_settings(tmp_path / "a.yaml")
+    assert a.output_filter.beta == 7.0
+    assert a.output_filter.min_cutoff_hz == base.output_filter.min_cutoff_hz   # merged
+    (tmp_path / "b.yaml").write_text("extends: c.yaml\n")
+    (tmp_path / "c.yaml").write_text("extends: b.yaml\n")
+    with pytest.raises(ConfigError, match="extends itself"):
+        load_estimator_settings(tmp_path / "b.yaml")
+    (tmp_path / "d.yaml").write_text("extends: e.yaml\n")
+    (tmp_path / "e.yaml").write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match=r"e\.yaml: expected a mapping \(extended by"):
+        load_estimator_settings(tmp_path / "d.yaml")

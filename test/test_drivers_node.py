@@ -74,7 +74,7 @@ def test_defaults_and_variances(tmp_path):
     assert d.sensor_ids()[3].frame == "imu_right_wrist"
     assert d.orientation_variance == pytest.approx(math.radians(2.0) ** 2)
     assert d.acceleration_variance == pytest.approx(0.01)
-    assert live.estimator_path() == tmp_path / "estimator.yaml"
+    assert live.estimator_path() == tmp_path / "estimator_low_latency.yaml"
     # The file read, in the declared source field (config.source_field), not a file key.
     assert live.source == str(tmp_path / "live.yaml") and "source" not in config.to_dict(live)
     with pytest.raises(config.ConfigError, match=r"live\.yaml: no driver named 'nope'"):

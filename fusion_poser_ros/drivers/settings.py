@@ -126,7 +126,7 @@ class HeadTrackerSettings:
 class LiveSettings:
     body_id: str = "1"
     tracking_frame: str = "tracking"
-    estimator_config: str = "estimator.yaml"    # relative to this file's folder
+    estimator_config: str = "estimator_low_latency.yaml"   # relative to this file's folder
     head_tracker: HeadTrackerSettings = field(default_factory=HeadTrackerSettings)
     drivers: list[DriverSettings] = field(default_factory=list)
     source: str | None = config.source_field()   # the file read (estimator_config, messages)
