@@ -43,7 +43,16 @@ def test_demo_records_reports_and_the_bag_evaluates_the_same(tmp_path, data, mon
     assert not (ros_home / "fusion_poser_ros").exists()
     with open_reader(doc["bag"]) as reader:       # the latched URDF is recorded too
         assert "/body/robot_description" in {c.topic for c in reader.connections}
+    # Every message the nodes published is in the bag, topic by topic (the recorder polls
+    # from a thread of its own, outside the demo's executor: docs in ros/demo.py).
+    kept = doc["bag_messages"]
+    assert kept["complete"], kept["difference"]
+    assert len(kept["topics"]) == 14 and all(c["published"] > 0 for c in kept["topics"].values())
     ev = evaluate_bag(doc["bag"], ROOT / "models" / "fusion_poser.onnx").summary()
     assert ev["frames"] > 120
     assert abs(ev["mpjpe_mm"] - live["mpjpe_mm"]) < 0.1 * live["mpjpe_mm"] + 2.0
-    assert abs(ev["root_cm"] - live["root_cm"]) < 0.2 * live["root_cm"] + 1.0
+    # The bag's order is the messages' arrival (received_timestamp), not the order the
+    # demo's busy executor handed them to the estimator: the root, which suffers when a
+    # backlog leaves the 72 Hz tracker behind the IMUs (DEGRADED, dead-reckoned), comes
+    # out as for the same samples offline, whatever this machine's load did live.
+    assert abs(ev["root_cm"] - off["root_cm"]) < 0.2 * off["root_cm"] + 1.0

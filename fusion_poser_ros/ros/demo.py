@@ -1,8 +1,16 @@
 """`make demo`: the held-out demo take as live sensors, estimated over DDS, recorded, reported.
 
 Three nodes in one process on one executor (rclpy manual composition; launch is not
-installable in the venv): the mocap player, the estimator and a monitor that records every
-topic into an MCAP bag and keeps the estimator's poses with their receive times. When the
+installable in the venv): the mocap player, the estimator and a monitor that keeps the
+estimator's poses with their receive times. The MCAP bag of every topic is written by a
+``BagRecorder`` on a node of its own that no executor spins: a thread takes the queued
+messages every 50 ms (``poll_period_s``). Composed into this executor, its 14
+subscriptions, their event handlers and a Python callback per message took the
+executor's time, the estimator's inputs queued up, and queued inputs are judged stale
+(the 72 Hz tracker falls behind the 60 Hz IMUs in stamp time while every subscription
+gives one message per wait): DEGRADED poses, a dead-reckoned root. The take starts once
+the recorder has matched every recorded publisher, and the report compares the bag's
+messages per topic with what the nodes published. When the
 take has played, ``report.md`` beside the bag gives the live MPJPE, root error and latency
 against the ground truth, next to the same samples pushed through an ``Estimator`` offline
 (no DDS): any difference is what the live path adds.
@@ -10,10 +18,14 @@ against the ground truth, next to the same samples pushed through an ``Estimator
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import threading
 import time
+from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,6 +34,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 
 from .. import bodyframe as bf
 from .. import posture, skeleton
@@ -50,7 +63,7 @@ class Received:
 
 
 class Monitor(Node):
-    """Keeps the estimator's poses (and, with a recorder, writes every topic to a bag)."""
+    """Keeps the estimator's poses."""
 
     def __init__(self, **kwargs):
         super().__init__("demo_monitor", **kwargs)
@@ -169,6 +182,73 @@ def _configured(node_class, config: str, output: str):
         return None
 
 
+@contextlib.contextmanager
+def _counting_publishes() -> Iterator[dict[int, list]]:
+    """Every ``Publisher.publish`` of this process while inside, per publisher: id ->
+    [topic, count]. Counted at the class, so messages published while a node is built
+    (the estimator's latched robot_description) count too. One publisher is used by one
+    thread (player or executor), so its count needs no lock."""
+    sent: dict[int, list] = {}
+    inner = Publisher.publish
+
+    def publish(self, msg) -> None:
+        inner(self, msg)
+        entry = sent.get(id(self))
+        if entry is None:
+            entry = sent[id(self)] = [self.topic_name, 0]
+        entry[1] += 1
+
+    Publisher.publish = publish            # type: ignore[method-assign]
+    try:
+        yield sent
+    finally:
+        Publisher.publish = inner          # type: ignore[method-assign]
+
+
+def _per_topic(sent: dict[int, list], topics) -> dict[str, int]:
+    out: Counter = Counter()
+    for topic, n in list(sent.values()):
+        if topic in topics:
+            out[topic] += n
+    return dict(out)
+
+
+def _wait_for_recorder(recorder, publishing: list, nodes: list, timeout_s: float
+                       ) -> list[str]:
+    """Wait until every publisher of ``publishing`` on a recorded topic has matched the
+    recorder's subscription (one more than the subscribers of ``nodes``, the others), so
+    the bag misses no message from the start; the topics still unmatched at the timeout."""
+    topics = set(recorder.topics)
+    local = Counter(sub.topic_name for n in nodes for sub in n.subscriptions)
+    pubs = [p for n in publishing for p in n.publishers if p.topic_name in topics]
+    deadline = time.monotonic() + timeout_s
+    while True:
+        short = sorted({p.topic_name for p in pubs
+                        if p.get_subscription_count() < local[p.topic_name] + 1})
+        if not short or time.monotonic() > deadline or not recorder.alive():
+            return short
+        time.sleep(0.02)
+
+
+def _bag_counts(path: Path) -> dict[str, int]:
+    """Messages per topic in the finished bag, as a reader sees them."""
+    from .bags.bagfile import open_reader
+
+    with open_reader(path) as reader:
+        return {c.topic: int(c.msgcount) for c in reader.connections}
+
+
+def _bag_check(published: dict[str, int], recorded: dict[str, int]) -> dict:
+    """Messages per topic, published by the demo's nodes and in the bag."""
+    topics = sorted(set(published) | set(recorded))
+    per = {t: {"published": published.get(t, 0), "recorded": recorded.get(t, 0)}
+           for t in topics}
+    missing = {t: c["published"] - c["recorded"] for t, c in per.items()
+               if c["published"] != c["recorded"]}
+    return {"topics": per, "messages": sum(recorded.values()), "complete": not missing,
+            "difference": missing}
+
+
 def _write_bvh(g: Received, with_pose: list[int], rate_hz: float, path: Path) -> str:
     """The received poses as BVH (mocap.bvh_write), on the model clock of their stamps."""
     from ..mocap.bvh_write import export_motion
@@ -207,24 +287,39 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
     # Self-contained: nothing of the demo needs to leave this machine (SPEC sec. 5).
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     timeout_s = max(timeout_s, events.duration_s + 60.0)
-    rclpy.init(args=[])
+    bag_path = out / "demo.mcap"
     recorder = None
+    bag_doc = None
+    rclpy.init(args=[])
+    stack = contextlib.ExitStack()
+    sent = stack.enter_context(_counting_publishes())
+    rec_node = None
     try:
+        if bag:
+            # Polled by its own thread; its node in no executor (module doc).
+            from .bags.record import BagRecorder
+            rec_node = Node("demo_recorder")
+            recorder = BagRecorder(rec_node, bag_path, None, overwrite=True,
+                                   poll_period_s=0.05)
         est = EstimatorNode(parameter_overrides=[
             Parameter("calibration_dir", value=str(calib_dir)),
             Parameter("load_calibration", value=False),
             Parameter("publish_skeleton_tf", value=True)])
         monitor = Monitor()
-        bag_path = out / "demo.mcap"
-        if bag:
-            from .bags.record import BagRecorder
-            recorder = BagRecorder(monitor, bag_path, None, overwrite=True)
-        player = MocapPlayerNode(events=events, parameter_overrides=[
+        gate = threading.Event()
+        player = MocapPlayerNode(events=events, gate=gate, parameter_overrides=[
             Parameter("wait_for_subscribers", value=2 if bag else 1)])
         extra = _output_nodes(teleop, vmc)
         executor = SingleThreadedExecutor()
         for n in (est, monitor, player, *extra):
             executor.add_node(n)
+        if recorder is not None:
+            short = _wait_for_recorder(recorder, [est, player, *extra],
+                                       [est, monitor, player, *extra], 30.0)
+            if short:
+                print(f"bag: the recorder has not matched {', '.join(short)} within 30 s",
+                      flush=True)
+        gate.set()
         t_wall = time.monotonic()
         deadline = t_wall + timeout_s
         lookahead = est.estimator.lookahead_s + 0.5
@@ -243,7 +338,8 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
         calib = est.estimator.calibration
         settings = est.estimator.settings
         if recorder is not None:
-            recorder.close()
+            recorder.close()            # takes what is queued, then finishes the bag
+            published = _per_topic(sent, set(recorder.topics))
         outputs = {"teleop_targets_published": sum(getattr(n, "published", 0) for n in extra),
                    "vmc_sent": sum(n.sender.sent for n in extra if hasattr(n, "sender"))}
         for n in (player, est, monitor, *extra):
@@ -251,7 +347,18 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
             n.destroy_node()
         executor.shutdown()
     finally:
+        stack.close()
+        if recorder is not None:
+            recorder.close()            # again after an error: the bag is closed regardless
+        if rec_node is not None:
+            rec_node.destroy_node()
         rclpy.try_shutdown()
+    if recorder is not None:
+        bag_doc = _bag_check(published, _bag_counts(bag_path))
+        print(f"bag: {bag_doc['messages']} messages on {len(bag_doc['topics'])} topics, "
+              + ("every published message recorded" if bag_doc["complete"] else
+                 f"NOT every published message recorded (short: {bag_doc['difference']})"),
+              flush=True)
 
     g = monitor.got
     # The session's standing height (eval's --standing session): this take's own.
@@ -281,6 +388,7 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
         "sensors": {h.name: {"received": h.received, "rejected": h.rejected,
                              "rate_hz": h.rate_hz} for h in health},
         "bag": str(bag_path) if bag else None,
+        "bag_messages": bag_doc,
         "outputs": outputs,
     }
     if bvh is not None:
@@ -363,6 +471,11 @@ def _write_report(doc: dict, path: Path) -> None:
                      f"heading offset {c['phi_deg']:.1f} deg, standing height "
                      f"{c['standing_height_m']:.3f} m.")
     if doc["bag"]:
-        lines += ["", f"Bag: `{Path(doc['bag']).name}` (MCAP; `fusion-poser bag play` replays it)."]
+        b = doc.get("bag_messages") or {}
+        kept = ("every message the nodes published" if b.get("complete") else
+                f"NOT every message the nodes published (short: {b.get('difference')})")
+        lines += ["", f"Bag: `{Path(doc['bag']).name}` (MCAP; `fusion-poser bag play` replays "
+                  f"it): {b.get('messages', 0)} messages on {len(b.get('topics', {}))} "
+                  f"topics, {kept}."]
     lines += ["", "![skeletons](skeletons.png)", ""]
     write_atomic(path, "\n".join(lines))

@@ -8,7 +8,9 @@ frame) plus ``gt/markers``. Samples go out in real time, each stamped with the t
 describes on the node's clock; a loop continues the clock forward.
 
 ``wait_for_subscribers``: start once every input topic has that many subscribers (the demo
-and tests start nothing before the estimator listens, so no sample is lost).
+and tests start nothing before the estimator listens, so no sample is lost). ``gate`` (a
+``threading.Event``, composition only): start, besides, only once it is set (the demo sets
+it when its bag recorder has matched every recorded publisher).
 
 Start-up: the node is up and spinning at once; the take is read and its sensors
 synthesized on the playing thread, with a log line per step. Reading a take from a
@@ -64,8 +66,10 @@ PARAMETERS = (
 
 
 class MocapPlayerNode(Node):
-    def __init__(self, events: SensorEvents | None = None, **kwargs):
+    def __init__(self, events: SensorEvents | None = None,
+                 gate: threading.Event | None = None, **kwargs):
         super().__init__(kwargs.pop("node_name", "mocap_player"), **kwargs)
+        self.gate = gate
         p = declare_checked(self, PARAMETERS)
         self.frame = str(p["tracking_frame"])
         self.gt_prefix = str(p["gt_prefix"])
@@ -181,6 +185,10 @@ class MocapPlayerNode(Node):
         if not self._wait_for_subscribers():
             self.done.set()
             return
+        while self.gate is not None and not self.gate.wait(0.05):
+            if self._stop.is_set():
+                self.done.set()
+                return
         times, kinds, index = self._schedule
         if len(times) == 0:
             self.done.set()

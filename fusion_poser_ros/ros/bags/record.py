@@ -1,7 +1,7 @@
 """Record topics into a bag: rclpy ``raw=True`` subscriptions feeding a rosbags writer.
 
-``BagRecorder(node, path, topics)`` works inside any node and executor (the demo records
-from its composed process); ``fusion-poser bag record`` wraps it in its own node.
+``BagRecorder(node, path, topics)`` works inside any node; ``fusion-poser bag record`` wraps
+it in its own node.
 
 A topic is subscribed once a publisher of it appears in the graph (checked every
 ``discovery_period_s``): the type comes from the graph, so any topic whose type the
@@ -12,15 +12,26 @@ go into the bag, one per publisher, as rosbag2 records them, so a player offers 
 again (a latched topic stays latched). The bag timestamp of a message is
 its receive time on the node's clock (rosbag2's convention); the header stamps inside are
 untouched. Messages arrive serialized and are written as they came (no decoding).
+
+Two ways to run: the node spun by an executor (timer and subscription callbacks: the
+``bag record`` command), or ``poll_period_s`` set: a thread of the recorder's own takes
+every queued message of each subscription every ``poll_period_s`` (the receive time is
+the middleware's, ``received_timestamp``) and discovers topics, and the node must not be
+added to an executor. The second costs an executor nothing: no wait-set entries, no
+callback per message. The demo composes it so, beside the estimator it records: in the
+executor, the recorder's 14 subscriptions (with their default event handlers) and a
+Python callback per message made the estimator's inputs queue up under load.
 """
 
 from __future__ import annotations
 
 import importlib
 import threading
+import time
 from collections.abc import Iterable
 from pathlib import Path
 
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import (
@@ -83,7 +94,7 @@ class BagRecorder:
 
     def __init__(self, node: Node, path: Path | str, topics: Iterable[str] | None = None,
                  storage: str | None = None, overwrite: bool = False, depth: int = 1000,
-                 discovery_period_s: float = 0.2):
+                 discovery_period_s: float = 0.2, poll_period_s: float | None = None):
         self.node = node
         self.depth = depth
         wanted = list(topics) if topics else list(rig_topics.RECORD_TOPICS)
@@ -93,9 +104,19 @@ class BagRecorder:
         self.skipped: dict[str, str] = {}          # topic -> why it is not recorded
         self._pending = set(self.topics)
         self._subs: list = []
+        self._polled: list = []                     # (subscription, topic, connection)
         self._lock = threading.Lock()               # the writer is not thread-safe
-        self._timer = node.create_timer(discovery_period_s, self._discover)
+        self._timer = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
         self._discover()
+        if poll_period_s is None:
+            self._timer = node.create_timer(discovery_period_s, self._discover)
+        else:
+            self._thread = threading.Thread(
+                target=self._poll, args=(float(poll_period_s), float(discovery_period_s)),
+                name="bag_recorder", daemon=True)
+            self._thread.start()
 
     @property
     def path(self) -> Path:
@@ -134,13 +155,60 @@ class BagRecorder:
             with self._lock:
                 conn = self.writer.connection(topic, typename, offered_profiles(publishers))
                 self.counts[topic] = 0
-            self._subs.append(self.node.create_subscription(
+            sub = self.node.create_subscription(
                 cls, topic, lambda data, t=topic, c=conn: self._on_message(t, c, data),
-                adapted_qos(publishers, self.depth), raw=True))
+                adapted_qos(publishers, self.depth), raw=True,
+                event_callbacks=self._events(topic))
+            self._subs.append(sub)
+            self._polled.append((sub, topic, conn))
+
+    def _events(self, topic: str) -> SubscriptionEventCallbacks:
+        """One warning, for a publisher whose QoS cannot match; not rclpy's default
+        handlers (two per subscription, each rebuilt into an executor's wait set)."""
+        def incompatible(info) -> None:
+            self.node.get_logger().warning(f"not recording {topic} from a publisher whose "
+                                           f"QoS cannot match: {info.last_policy_kind}")
+        return SubscriptionEventCallbacks(incompatible_qos=incompatible,
+                                          use_default_callbacks=False)
 
     def _skip(self, topic: str, why: str) -> None:
         self.skipped[topic] = why
         self.node.get_logger().error(f"not recording {topic}: {why}")
+
+    def alive(self) -> bool:
+        """Recording: the bag open and, polled, the thread running."""
+        return self.writer.is_open and (self._thread is None or self._thread.is_alive())
+
+    def _poll(self, period_s: float, discovery_period_s: float) -> None:
+        next_discovery = time.monotonic() + discovery_period_s
+        while not self._stop.wait(period_s):
+            if self._pending and time.monotonic() >= next_discovery:
+                self._discover()
+                next_discovery = time.monotonic() + discovery_period_s
+            self.drain()
+
+    def drain(self) -> int:
+        """Write every message queued in the subscriptions now (polled mode); how many."""
+        n = 0
+        for sub, topic, conn in list(self._polled):
+            while True:
+                try:
+                    with sub.handle:
+                        taken = sub.handle.take_message(sub.msg_type, True)
+                except Exception:  # noqa: BLE001 - destroyed or shut down: nothing to take
+                    break
+                if taken is None:
+                    break
+                data, info = taken
+                stamp_ns = int(info.get("received_timestamp") or 0) or \
+                    self.node.get_clock().now().nanoseconds
+                with self._lock:
+                    if not self.writer.is_open:
+                        return n
+                    self.writer.write(topic, conn.msgtype, stamp_ns, data)
+                    self.counts[topic] += 1
+                n += 1
+        return n
 
     def _on_message(self, topic: str, conn, data: bytes) -> None:
         stamp_ns = self.node.get_clock().now().nanoseconds
@@ -157,15 +225,21 @@ class BagRecorder:
     def close(self) -> Path:
         """Stop recording and finish the bag (the node stays). Safe after the context
         was shut down (rclpy's own signal handlers): the bag is closed regardless."""
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join()
+            self.drain()                # what arrived since the thread's last round
         try:
-            self._timer.cancel()
-            self.node.destroy_timer(self._timer)
+            if self._timer is not None:
+                self._timer.cancel()
+                self.node.destroy_timer(self._timer)
             for sub in self._subs:
                 self.node.destroy_subscription(sub)
         except Exception:  # noqa: BLE001 - a shut-down context; the bag matters more
             pass
         finally:
             self._subs.clear()
+            self._polled.clear()
             with self._lock:
                 path = self.writer.close()
         return path
