@@ -1,6 +1,7 @@
 """Live speed of the estimator node over DDS: latency per pose, CPU per body, bodies per machine.
 
     .venv/bin/python benchmarks/bench_ros.py [--bodies 1 2 4] [--seconds 12] [--take ID|FILE]
+                                              [--load N]
 
 For each count N: N estimator nodes, each a real process in its own namespace
 (/body_<i>/..., body id i), and one rig process publishing a real take's virtual sensors to
@@ -16,6 +17,8 @@ every BodyPose. Printed per N:
   to pass the frame (up to one IMU period);
 - output rate per body (poses/s, 30 expected) and CPU per body (the node's process CPU
   seconds per wall second, from /proc), and the rig's CPU.
+--load N: N bounded CPU-burning processes (fusion_poser_ros.cpu_load) run beside the
+nodes for the whole run, as a game or a planner would on a real machine.
 DDS on loopback only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), a random ROS_DOMAIN_ID.
 Numbers only; nothing is asserted. Other load on the machine shows in the numbers: compare
 rows of one run.
@@ -212,6 +215,8 @@ def main() -> int:
     ap.add_argument("--bodies", type=int, nargs="+", default=[1, 2, 4])
     ap.add_argument("--seconds", type=float, default=12.0)
     ap.add_argument("--take", default=None, help="mocap file or take id (default: a Bandai walk)")
+    ap.add_argument("--load", type=int, default=0, metavar="N",
+                    help="N CPU-burning processes beside the nodes")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     from fusion_poser_ros.paths import data_dir
@@ -225,12 +230,16 @@ def main() -> int:
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")})
     print(f"# {platform.node()} {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPUs; {time.strftime('%Y-%m-%d %H:%M')}; six IMUs at 60 Hz + head "
-          f"tracker at 72 Hz per body, {args.seconds:g} s each")
+          f"tracker at 72 Hz per body, {args.seconds:g} s each; {args.load} CPU burner(s)")
     print("bodies | processing p50 / p99 ms | age - lookahead p50 / p99 ms | poses/s (min) | "
           "CPU per body | rig CPU")
+    from fusion_poser_ros.cpu_load import CpuLoad
+
     rows = []
     for n in args.bodies:
-        r = run(n, take, args.seconds, env)
+        with CpuLoad(args.load):
+            r = run(n, take, args.seconds, env)
+        r["load_processes"] = args.load
         rows.append(r)
         a50, a99 = r["age_minus_lookahead_p50_ms"], r["age_minus_lookahead_p99_ms"]
         print(f"{n:6d} | {r['processing_p50_ms']:6.2f} / {r['processing_p99_ms']:6.2f} | "

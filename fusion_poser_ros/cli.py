@@ -185,8 +185,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from .ros import demo
 
     out = Path(args.out)
-    doc = demo.run(out, take=args.take, noise=args.noise, seed=args.seed, bag=not args.no_bag,
-                   teleop=args.teleop, vmc=args.vmc, bvh=args.bvh)
+    from .cpu_load import CpuLoad
+
+    with CpuLoad(args.load):
+        doc = demo.run(out, take=args.take, noise=args.noise, seed=args.seed,
+                       bag=not args.no_bag, teleop=args.teleop, vmc=args.vmc, bvh=args.bvh,
+                       estimator_config=args.estimator_config)
+    doc_load = f", beside {args.load} CPU burner(s)" if args.load else ""
     live, off = doc["live"], doc["offline_same_samples"]
     nan = float("nan")
     print(f"live over DDS: MPJPE {live.get('mpjpe_mm', nan):.1f} mm, root "
@@ -195,7 +200,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
           f"{off.get('root_cm', nan):.1f} cm")
     p = doc["processing_ms"]
     print(f"processing latency p50 {p['p50']:.2f} ms, p99 {p['p99']:.2f} ms "
-          f"(+ {doc['lookahead_ms']:.0f} ms lookahead)")
+          f"(+ {doc['lookahead_ms']:.0f} ms lookahead){doc_load}")
+    age = doc["pose_age_on_arrival_ms"]
+    states = ", ".join(f"{v} {k}" for k, v in sorted(doc["states"].items()))
+    print(f"pose age on arrival p50 {age['p50']:.0f} ms, p99 {age['p99']:.0f} ms; "
+          f"poses: {states}")
     print(f"wrote {out / 'report.md'}, {out / 'skeletons.png'}"
           + (f", {doc['bag']}" if doc["bag"] else ""))
     return 0 if live.get("frames", 0) else 1
@@ -279,6 +288,11 @@ def main(argv: list[str] | None = None) -> int:
                    help="also stream the body over VMC (default config/vmc.yaml: "
                         "localhost:39539)")
     p.add_argument("--bvh", type=Path, metavar="OUT.bvh", help="write the body as BVH")
+    p.add_argument("--estimator-config", type=Path, metavar="YAML",
+                   help="estimator settings (default config/estimator.yaml, 200 ms lookahead; "
+                        "config/estimator_low_latency.yaml: the live default, no lookahead)")
+    p.add_argument("--load", type=int, default=0, metavar="N",
+                   help="N CPU-burning processes beside the demo (a busy machine)")
     p.set_defaults(func=cmd_demo)
 
     sub.add_parser("live", help="the real rig from config/live.yaml: serial drivers + "

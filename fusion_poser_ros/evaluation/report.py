@@ -58,7 +58,7 @@ class EvalOptions:
     estimator_config: Path | None = None
     json_path: Path | None = None         # a copy of metrics.json
     bones: dict[str, float] | None = None  # every take on other bones (body_shape factors)
-    user_bones: str = "standing"          # the rigid skeleton's bones: standing | take
+    user_bones: str = "config"            # the rigid skeleton's bones: config | take
     quiet: bool = False
 
 
@@ -119,8 +119,8 @@ def evaluate(options: EvalOptions) -> dict:
     if not refs:
         raise ValueError(f"no takes to evaluate ({'split ' + o.split if o.split else ''}"
                          f"{' in ' + str(o.data) if o.data else ''})")
-    if o.user_bones not in ("standing", "take"):
-        raise ValueError(f"user_bones must be 'standing' or 'take', got {o.user_bones!r}")
+    if o.user_bones not in ("config", "take"):
+        raise ValueError(f"user_bones must be 'config' or 'take', got {o.user_bones!r}")
     if o.standing not in ("session", "take"):
         raise ValueError(f"standing must be 'session' or 'take', got {o.standing!r}")
     if o.standing == "session":
@@ -210,9 +210,10 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--bones", metavar="GROUP=F,...", help="every take on other bones: "
                    "factors of size, legs, feet, hips, torso, head, shoulders, arms "
                    "(e.g. legs=1.12): error growth for other body proportions")
-    p.add_argument("--user-bones", choices=("standing", "take"), default="standing",
-                   help="bones of the rigid skeleton: the default scaled to the standing "
-                   "height (a user without a bone file), or each take's own (a user with one)")
+    p.add_argument("--user-bones", choices=("config", "take"), default="config",
+                   help="bones of the rigid skeleton: as the estimator config says "
+                   "(skeleton.bones: measured at calibration), or each take's own (a user "
+                   "with a bone file)")
     return p
 
 

@@ -59,16 +59,25 @@ class EvalConfig:
     # Every take on other bones (synth/body_shape.py factors, e.g. (("legs", 1.12),)):
     # how much the error grows for a person with other proportions than the training data's.
     bones: tuple[tuple[str, float], ...] = ()
-    # The bones the estimator's rigid skeleton uses: "standing" the default scaled to the
-    # standing height (what a user without a bone file gets), "take" the take's own
-    # skeleton (a user who measured their bones: the estimator's bones_file).
-    user_bones: str = "standing"
+    # The bones of the estimator's rigid skeleton: "config" as its settings say
+    # (skeleton.bones: measured at calibration), "take" the take's own skeleton (a user
+    # who measured their bones: the estimator's bones_file).
+    user_bones: str = "config"
 
 
 def _file_digest(path: str | None) -> str | None:
     if path is None:
         return None
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _settings_digest(path: str | None) -> str:
+    """The estimator settings as read (a file that ``extends`` another covers both)."""
+    from ..config import to_dict
+    from ..runtime.settings import load_estimator_settings
+
+    blob = json.dumps(to_dict(load_estimator_settings(path)), sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()
 
 
 def fingerprint(cfg: EvalConfig) -> str:
@@ -78,13 +87,13 @@ def fingerprint(cfg: EvalConfig) -> str:
         "v": CACHE_VERSION, "model": _file_digest(cfg.model), "noise": cfg.noise,
         "seed": cfg.seed, "stamps": cfg.stamps, "calibrate": cfg.calibrate,
         "synth": _file_digest(cfg.synth_config or str(CONFIG_DIR / "synth.yaml")),
-        "estimator": _file_digest(cfg.estimator_config or str(CONFIG_DIR / "estimator.yaml")),
+        "estimator": _settings_digest(cfg.estimator_config),
         "joint_map": _file_digest(cfg.joint_map),
         "standing": [[k, round(v, 4)] for k, v in cfg.standing_heights],
     }
     if cfg.bones:
         blob["bones"] = [[k, v] for k, v in cfg.bones]
-    if cfg.user_bones != "standing":
+    if cfg.user_bones != "config":
         blob["user_bones"] = cfg.user_bones
     return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()[:16]
 

@@ -267,9 +267,12 @@ def _write_bvh(g: Received, with_pose: list[int], rate_hz: float, path: Path) ->
 
 def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: int = 0,
         bag: bool = True, timeout_s: float = 60.0, teleop: str | None = None,
-        vmc: str | None = None, bvh: Path | None = None) -> dict:
+        vmc: str | None = None, bvh: Path | None = None,
+        estimator_config: Path | None = None) -> dict:
     """Play ``take`` through the live nodes; write the bag, report.md and report.json.
-    teleop, vmc: turn those outputs on (``_output_nodes``); bvh: write the body there."""
+    teleop, vmc: turn those outputs on (``_output_nodes``); bvh: write the body there;
+    estimator_config: the estimator's settings (None: config/estimator.yaml; e.g.
+    config/estimator_low_latency.yaml, what ``fusion-poser live`` runs)."""
     from ..mocap.sources import resolve_take
     from ..synth.playback import live_events
     from ..synth.settings import load_settings
@@ -284,7 +287,7 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
           f"samples (IMUs {events.imu_rate_hz:g} Hz, head tracker {events.tracker_rate_hz:g} Hz, "
           f"noise {noise})", flush=True)
     calib_dir = out / "calibrations"
-    # Self-contained: nothing of the demo needs to leave this machine (SPEC sec. 5).
+    # Self-contained: nothing of the demo needs to leave this machine (docs/ros.md).
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     timeout_s = max(timeout_s, events.duration_s + 60.0)
     bag_path = out / "demo.mcap"
@@ -302,6 +305,7 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
             recorder = BagRecorder(rec_node, bag_path, None, overwrite=True,
                                    poll_period_s=0.05)
         est = EstimatorNode(parameter_overrides=[
+            Parameter("config", value=str(estimator_config or "")),
             Parameter("calibration_dir", value=str(calib_dir)),
             Parameter("load_calibration", value=False),
             Parameter("publish_skeleton_tf", value=True)])
