@@ -673,6 +673,9 @@ class Estimator:
             return PoseEstimate(stamp=stamp, frame=c, state=State.LOST,
                                 reason="model output not finite")
         q_body, pos = self._smooth.step(c, rot.from_matrix(nearest_rotation(mats)), pos)
+        # Eq. 10 with P1's head: the root of the rigid body is where P1 puts it relative to
+        # the tracked head (a bone-length error must not move the root; val: 5.3 vs 5.8 cm).
+        head_body = pos[HEAD_JOINT]
         q_body, pos = rigid_pose(self.settings.skeleton.positions, q_body, pos, self.bones)
 
         frame = self._frames[c]
@@ -681,7 +684,7 @@ class Estimator:
         head = bf.head_from_tracker(trk[:3], trk[3:], self._tracker_point,
                                     self._tracker_mounting)
         tracker_fresh = frame.ages[TRACKER] <= self.settings.timeouts.degraded_s
-        root, root_velocity = self._root.step(c, head, theta, pos[HEAD_JOINT], vel,
+        root, root_velocity = self._root.step(c, head, theta, head_body, vel,
                                               tracker_fresh)                # eq. 10-11
         body = bf.BodyFrame(yaw=np.array(theta), origin=root)
         world_p = bf.to_world(body, pos, "point")
