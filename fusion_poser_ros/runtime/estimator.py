@@ -411,6 +411,7 @@ class Estimator:
             return False
         if self._now is None or stamp > self._now:
             self._now = stamp
+        self._arrived[k] = self._now
         if self._next_frame is None:
             self._next_frame = int(math.floor(stamp * self.rate_hz + 1e-9))
             self._clock_start = self._next_frame
@@ -449,13 +450,26 @@ class Estimator:
         self._timeline_note = note
         self._state = State.WAITING
         self._reason = note or "no input yet"
+        # Per input, the clock (self._now) when its newest accepted sample arrived.
+        self._arrived: list[float] = [-math.inf] * len(self._streams)
 
     # -- model clock ---------------------------------------------------------------------
 
     def _advance(self, t0: float) -> None:
-        """Compute every model frame whose inputs are complete (or waited for long enough)."""
+        """Compute every model frame whose inputs are complete (or waited for long enough).
+
+        Frame t waits for an input behind t while it is not yet stale (``degraded_s``) and
+        ``max_wait_s`` has not passed since the newest stamp passed t; and also, up to
+        ``lost_s``, for one that is behind in stamps but still arriving: it delivered a
+        sample less than ``max_wait_s`` (or ``degraded_s``, if less) ago on this clock (a
+        backlog handed over round robin by an executor: samples queued, none late at the
+        sensor). An input that stops arriving is no longer waited for after that: degraded,
+        then lost, as before. With samples pushed in stamp order an input arrives at its
+        own stamp, so this never holds a frame that stamps alone would not.
+        """
         to = self.settings.timeouts
         span_s = (self.lookahead - self._past + 2) * self.dt
+        arriving_s = min(to.max_wait_s, to.degraded_s)
         while self._next_frame is not None and self._now is not None:
             k = self._next_frame
             t = k * self.dt
@@ -471,14 +485,19 @@ class Estimator:
                 self._root.reset()
                 self._next_frame = k = new
                 t = k * self.dt
-            if now - t < to.max_wait_s:
-                for s in self._streams:
-                    newest = s.newest
-                    if newest is None:
-                        if not s.jumped:
-                            return          # never heard of: wait (start-up)
-                    elif newest < t and newest >= t - to.degraded_s:
+            waited = now - t >= to.max_wait_s
+            hold = now - t < to.lost_s                # how long an arriving input may hold t
+            for i, s in enumerate(self._streams):
+                newest = s.newest
+                if newest is None:
+                    if not waited and not s.jumped:
+                        return              # never heard of: wait (start-up)
+                elif newest < t:
+                    if not waited and newest >= t - to.degraded_s:
                         return              # late but not yet stale: wait for it
+                    if (hold and newest >= t - to.lost_s
+                            and now - self._arrived[i] < arriving_s):
+                        return              # behind in stamps but still arriving: wait
             self._resolve(k, t0)
             self._next_frame = k + 1
             self._resolved_t = t
