@@ -39,10 +39,12 @@ def synth():
 
 @pytest.fixture(scope="module")
 def est_settings():
-    """The configured estimator, publishing the (tiny) model's pose as it is: these tests
-    are about inputs, states and eq. 7-11; the rigid skeleton is test_rigid_body's."""
+    """The configured estimator, publishing the (tiny) model's pose as it is (no rigid
+    skeleton, no output filter): these tests are about inputs, states and eq. 7-11; the
+    skeleton and the filter are test_rigid_body's and test_output_filter's."""
     s = load_estimator_settings()
-    return s.replaced(skeleton=dataclasses.replace(s.skeleton, positions="network"))
+    return s.replaced(skeleton=dataclasses.replace(s.skeleton, positions="network"),
+                      output_filter=dataclasses.replace(s.output_filter, enabled=False))
 
 
 @pytest.fixture(scope="module")

@@ -16,8 +16,9 @@ Data flow per body:
 2. Model clock: frames k at t_k = k / rate_hz on the stamps' own time base. Frame k is
    computed once every sensor has a sample at or after t_k, or ``timeouts.max_wait_s``
    after the newest stamp passed t_k (a late or silent sensor is then held at its newest
-   sample, and its age counted). Values at t_k: linear for vectors, slerp for orientations
-   (``resample.SampleStream``).
+   sample, and its age counted). An input behind in stamps but still arriving (a busy
+   executor delivering its backlog) is waited for, up to ``timeouts.lost_s``. Values at
+   t_k: linear for vectors, slerp for orientations (``resample.SampleStream``).
 3. Calibration (eq. 7-8, ``bodyframe``) over the first ``calibration.duration_s`` of frames
    with every input fresh, started by itself once all inputs delivered, again on
    ``request_calibration()``; a failed calibration (user moved, a sensor missing, head IMU
@@ -25,7 +26,9 @@ Data flow per body:
 4. Features per frame (``bodyframe.frame_inputs``, exactly as ``body_frame_features`` makes
    training inputs), the window of ``window_offsets`` around frame t, ONNX Runtime.
    The pose of frame t is output when frame t + max(offset) is in (the lookahead).
-5. Global root: heading from the calibrated pelvis IMU (eq. 8-9), root from the tracker and
+5. Output filter (``output_filter``, One Euro) on the body-frame pose, then one rigid
+   skeleton (``rigid_body``) through the user's bones (``bones``).
+6. Global root: heading from the calibrated pelvis IMU (eq. 8-9), root from the tracker and
    the predicted head (eq. 10), smoothed with the predicted velocity (eq. 11); while the
    tracker is stale the root is dead-reckoned from the velocity (state degraded).
 
