@@ -68,10 +68,11 @@ skeleton:
 # Causal One Euro filter on the body-frame pose before the skeleton is made rigid
 # (runtime/output_filter.py): cutoff = min_cutoff_hz + beta * speed (m/s, rad/s). On the
 # validation sample (benchmarks/bench_filter.py, docs/results.md) 1.0 / 2.0 takes jitter
-# from 5.4x the truth's to 2.1x for 31 ms of lag and 2.7 % MPJPE; lower min_cutoff_hz is
-# smoother and later, higher beta follows fast motion sooner.
+# from 5.4x the truth's to 2.1x for 30 ms of lag and 3.2 % MPJPE; lower min_cutoff_hz is
+# smoother and later, higher beta follows fast motion sooner. Off here (offline
+# evaluation, the demo); on for live use in estimator_low_latency.yaml.
 output_filter:
-  enabled: true
+  enabled: false
   min_cutoff_hz: 1.0
   beta: 2.0
   d_cutoff_hz: 1.0

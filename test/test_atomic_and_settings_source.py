@@ -54,7 +54,9 @@ def test_a_settings_file_extends_another_naming_only_what_differs(tmp_path):
     base = load_estimator_settings()
     assert low.window_offsets == [-15, -10, -7, -4, -2, -1, 0]
     assert low.model_path().name == "fusion_poser_low_latency.onnx"
-    assert low.sites == base.sites and low.output_filter == base.output_filter
+    assert low.sites == base.sites and low.skeleton == base.skeleton
+    assert low.output_filter.enabled and not base.output_filter.enabled
+    assert low.output_filter.beta == base.output_filter.beta         # merged key by key
     (tmp_path / "a.yaml").write_text(f"extends: {DEFAULT_PATH}\noutput_filter:\n  beta: 7.0\n")
     a = load_estimator_settings(tmp_path / "a.yaml")
     assert a.output_filter.beta == 7.0
