@@ -10,7 +10,7 @@ rate_hz: 30.0                    # model clock; the model's metadata must say th
 # is output once frame t + max(offset) is in: 6 frames = 200 ms lookahead at 30 Hz.
 window_offsets: [-15, -10, -7, -4, -2, -1, 0, 2, 4, 6]
 
-# Six IMUs (SPEC sec. 5 topic names), mounting as in config/synth.yaml:
+# Six IMUs (topic names as in docs/ros.md), mounting as in config/synth.yaml:
 # sensor orientation = bone orientation * R(mounting_deg).
 sites:
   head:        {topic: imu/head/data,        mounting_deg: [0.0, 0.0, 0.0]}

@@ -1,6 +1,6 @@
 """The 21-joint skeleton as the ROS world expects it: URDF, JointState angles, TF transforms.
 
-No ROS import: plain numpy and xml, so it runs and is tested anywhere (SPEC sec. 4).
+No ROS import: plain numpy and xml, so it runs and is tested anywhere.
 
 URDF layout. The root link ``body_root`` is the Hips bone frame (the estimator publishes TF
 tracking -> ``body_<id>/body_root``); a fixed joint puts link ``Hips`` on it at identity,

@@ -130,7 +130,9 @@ def _merged(base: dict, over: dict) -> dict:
 def read_yaml(path: Path, seen: tuple[Path, ...] = ()) -> Any:
     """A settings file's data. A top-level ``extends: other.yaml`` (relative to the file's
     folder) takes that file's data and sets this one's keys over it (mappings merged key by
-    key, anything else replaced), so a variant names only what differs."""
+    key, anything else replaced), so a variant names only what differs. Relative paths the
+    settings hold (a model, a bone file) are then taken from the extending file's folder,
+    whichever file names them: keep a variant beside its base, or name its paths."""
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
     except yaml.YAMLError as e:
