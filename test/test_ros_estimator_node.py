@@ -229,12 +229,13 @@ def test_restart_reloads_calibration_and_services(faulty_session, ros_env, data)
     assert "heading realigned" in result["reset"].message
     assert result["calibrate"].success, result["calibrate"].message
     assert "quality" in result["calibrate"].message
-    # The URDF follows the calibrated standing height (the default skeleton, scaled).
+    # The URDF has the bones of the calibration (measured by the network, saved with it).
     from fusion_poser_ros import body_model
+    from fusion_poser_ros.runtime.calibration import bones_from_state
 
-    standing = json.loads(saved.read_text())["standing_height_m"]
-    assert listener.urdfs and listener.urdfs[-1] == body_model.urdf_xml(
-        body_model.scaled_offsets(standing))
+    bones = bones_from_state(json.loads(saved.read_text()))
+    assert bones is not None
+    assert listener.urdfs and listener.urdfs[-1] == body_model.urdf_xml(bones)
 
 
 @pytest.mark.parametrize("params,needle", [
