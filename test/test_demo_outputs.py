@@ -51,8 +51,11 @@ def test_demo_turns_each_output_on(tmp_path, data, monkeypatch, capsys):
     # for poses the outputs' 10-deep subscriptions dropped while this machine lagged.
     teleop_sent, vmc_sent = (doc["outputs"][k] for k in ("teleop_targets_published",
                                                          "vmc_sent"))
-    assert teleop_sent % 3 == 0 and 0.6 * poses <= teleop_sent / 3 <= poses
-    assert 0.6 * poses <= vmc_sent <= poses and len(packets) == vmc_sent
+    # (``poses`` is what the monitor received: its own 10-deep subscription may drop a few
+    # that the outputs got.)
+    most = 1.05 * poses + 2
+    assert teleop_sent % 3 == 0 and 0.6 * poses <= teleop_sent / 3 <= most
+    assert 0.6 * poses <= vmc_sent <= most and len(packets) == vmc_sent
     raw = bvh.read_bvh((out / "demo.bvh").read_text(), "demo.bvh", 1.0, "y")
     assert raw.joint_names == list(skeleton.JOINTS) and raw.num_frames >= poses
     pos, _ = skeleton.forward_kinematics(raw.local_rotations, raw.offsets, raw.root_positions,
