@@ -117,8 +117,9 @@ class Estimator:
                                    settings)
         self.model_path = self._model.path
         self.model_info = self._model.info
-        if bones is None and settings.bones_path() is not None:
-            bones = body_model.load_bone_offsets(settings.bones_path())
+        bones_file = settings.bones_path()
+        if bones is None and bones_file is not None:
+            bones = body_model.load_bone_offsets(bones_file)
         self._given_bones = None if bones is None else body_model.checked_offsets(bones)
         self._scaled: tuple[float, np.ndarray] | None = None   # (standing, bones) cache
         self._network_bones: np.ndarray | None = None          # measured at calibration
@@ -604,8 +605,8 @@ class Estimator:
         if self.settings.skeleton.bones != "network" or self._given_bones is not None:
             return
         self._compute_features(frames)
-        x = np.stack([f.features for f in frames])
-        n = len(frames)
+        x = np.stack([f.features for f in frames if f.features is not None])
+        n = len(x)
         inside = range(-self._past, n - self.lookahead)    # windows within the frames
         picks = inside if len(inside) else range(n)
         pos, rots = [], []

@@ -55,9 +55,11 @@ class PoseFilter:
         self.reset()
 
     def reset(self) -> None:
-        self._frame = None
-        self._q = self._p = None
-        self._dq = self._dp = None              # filtered speeds, (21,) rad/s and m/s
+        self._frame: int | None = None
+        self._q = np.zeros(0)                   # the previous output, once _frame is set
+        self._p = np.zeros(0)
+        self._dq = np.zeros(0)                  # filtered speeds, (21,) rad/s and m/s
+        self._dp = np.zeros(0)
 
     def _alpha(self, speed: np.ndarray) -> np.ndarray:
         s = self.settings
