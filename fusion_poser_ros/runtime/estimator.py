@@ -104,8 +104,9 @@ class Estimator:
     ``config/estimator.yaml``. model: overrides the settings' model path. Raises
     ``ModelMismatchError`` (a ValueError) for a model that does not fit the settings and
     ``FileNotFoundError`` for a missing model; after construction nothing raises on data.
-    bones: the user's (21, 3) bones, overriding ``skeleton.bones_file``; with neither, the
-    default skeleton scaled to the calibrated standing height (``bones``).
+    bones: the user's (21, 3) bones, overriding ``skeleton.bones_file``; with neither, as
+    ``skeleton.bones`` says: measured at calibration, or the default skeleton scaled to the
+    calibrated standing height (the ``bones`` property).
     """
 
     def __init__(self, settings: EstimatorSettings | str | Path | None = None,

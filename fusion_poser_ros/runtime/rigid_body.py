@@ -32,8 +32,8 @@ _MAIN_CHILD = np.array([skeleton.JOINT_INDEX.get(skeleton.MAIN_CHILD.get(j, ""),
                         for j in skeleton.JOINTS], dtype=np.int64)
 
 
-# The bones ``fit`` points at P1 (validation, docs/results.md: turning every bone instead
-# gives the same MPJPE and 1 deg more angle error, from the short ones).
+# The bones ``fit`` points at P1. Turning every bone instead (``every_bone``; 30 validation
+# takes) gave 1.5 mm less MPJPE but 0.9 deg more joint angle error, from the short bones.
 FIT_JOINTS = tuple(skeleton.JOINT_INDEX[j] for j in (
     "LeftArm", "LeftForeArm", "RightArm", "RightForeArm",
     "LeftUpLeg", "LeftLeg", "RightUpLeg", "RightLeg"))
