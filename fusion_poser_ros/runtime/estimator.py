@@ -697,10 +697,11 @@ class Estimator:
             return PoseEstimate(stamp=stamp, frame=c, state=State.LOST,
                                 reason="model output not finite")
         q_body, pos = self._smooth.step(c, rot.from_matrix(nearest_rotation(mats)), pos)
-        # Eq. 10 with P1's head: the root of the rigid body is where P1 puts it relative to
-        # the tracked head (a bone-length error must not move the root; val: 5.3 vs 5.8 cm).
-        head_body = pos[HEAD_JOINT]
         q_body, pos = rigid_pose(self.settings.skeleton.positions, q_body, pos, self.bones)
+        # Eq. 10 with the published skeleton's head, so that the body's head is where the
+        # head tracker is (a VR user's view, a teleop head target). With P1's head instead
+        # the root (hips) was 0.5 cm better on validation but the head 10 cm off the tracker.
+        head_body = pos[HEAD_JOINT]
 
         frame = self._frames[c]
         theta = frame.yaw                                           # eq. 9
