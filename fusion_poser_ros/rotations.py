@@ -48,7 +48,7 @@ def multiply(a: Array, b: Array) -> Array:
     )
 
 
-def _cross(a: Array, b: Array) -> Array:
+def cross(a: Array, b: Array) -> Array:
     # Explicit components: np.cross costs ~80 us per call on the tiny arrays of a live frame.
     ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
     bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
@@ -61,8 +61,8 @@ def rotate(q: Array, v: Array) -> Array:
     v = np.asarray(v, dtype=np.float64)
     w = q[..., :1]
     u = q[..., 1:]
-    t = 2.0 * _cross(u, v)
-    return v + w * t + _cross(u, t)
+    t = 2.0 * cross(u, v)
+    return v + w * t + cross(u, t)
 
 
 def to_matrix(q: Array) -> Array:

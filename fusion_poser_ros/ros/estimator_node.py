@@ -98,9 +98,9 @@ class EstimatorNode(Node):
         if source not in ("topic", "tf"):
             raise ValueError(f"parameter head_tracker_source: 'topic' or 'tf', got {source!r}")
         settings = load_estimator_settings(p["config"] or None)
-        self.bones_file = str(p["bone_offsets_file"])
+        bones_file = str(p["bone_offsets_file"])
         self.estimator = Estimator(settings, model=p["model"] or None, bones=(
-            body_model.load_bone_offsets(self.bones_file) if self.bones_file else None))
+            body_model.load_bone_offsets(bones_file) if bones_file else None))
         # Callbacks run on one executor thread; the lock guards the estimator against a
         # multi-threaded executor chosen by whoever composes this node.
         self.lock = threading.Lock()

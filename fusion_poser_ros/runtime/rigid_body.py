@@ -60,12 +60,14 @@ _ALL_LEVELS = _levels(np.arange(skeleton.NUM_JOINTS))
 
 def _turn_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Quaternions (..., 4) of the smallest rotations taking a onto b; identity where b is
-    (nearly) zero against a, or a and b are (nearly) opposite (no unique smallest turn)."""
+    (nearly) zero against a, or a and b are (nearly) opposite (no unique smallest turn).
+    Not ``rotations.between_vectors``: that one divides by |b| and picks an axis for
+    opposite vectors, where keeping P2's bone is the right answer here."""
     na = np.linalg.norm(a, axis=-1)
     nb = np.linalg.norm(b, axis=-1)
     w = na * nb + np.sum(a * b, axis=-1)           # |a||b| (1 + cos): half-angle form
     ok = (nb > 1e-3 * na) & (w > 1e-3 * na * nb)
-    q = np.concatenate([w[..., None], rot._cross(a, b)], axis=-1)
+    q = np.concatenate([w[..., None], rot.cross(a, b)], axis=-1)
     q = np.where(ok[..., None], q, np.array([1.0, 0.0, 0.0, 0.0]))
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
