@@ -155,3 +155,66 @@ def test_silent_imu_degraded_then_lost_as_in_stamp_order(table):
             silent = [o for o in after if o.stamp + look >= t_stop + to.max_wait_s]
             assert max(o.newest_stamp - o.stamp - look for o in silent[:30]) \
                 <= to.max_wait_s + 0.05
+
+
+def overloaded(table: samples.SampleTable, msg_s: float, pose_s: float,
+               max_delay_s: float) -> tuple[Estimator, list, np.ndarray]:
+    """A node on a machine too busy for it, as ``round_robin`` delivers, with each message
+    costing ``msg_s`` and each pose computed and published ``pose_s`` more. With
+    ``max_delay_s`` the node sets ``skip_poses`` for a message that waited longer than
+    that in its queue (estimator_node's ``max_queue_delay_s``). The estimator, its outputs
+    and each pose's age when published (simulated wall clock - stamp, s)."""
+    est = Estimator(SETTINGS)
+    stamp, sensor = table.stamp, table.sensor
+    sites, kind = skeleton.SENSOR_SITES, table.acceleration
+    queues: list[deque] = [deque() for _ in range(SENSORS)]
+    out, ages = [], []
+    j, wall, n = 0, float(stamp[0]), len(stamp)
+    while j < n or any(queues):
+        while j < n and stamp[j] <= wall:
+            queues[sensor[j]].append(j)
+            j += 1
+        ready = [q for q in queues if q]
+        if not ready:
+            wall = float(stamp[j])
+            continue
+        for q in ready:
+            i = q.popleft()
+            est.skip_poses = max_delay_s > 0 and wall - stamp[i] > max_delay_s
+            if sensor[i] < len(sites):
+                est.push_imu(sites[sensor[i]], stamp[i], table.quaternion[i],
+                             table.vector[i], kind)
+            else:
+                est.push_tracker(stamp[i], table.vector[i], table.quaternion[i])
+            wall += msg_s
+            for o in est.pop():
+                out.append(o)
+                if o.has_pose:
+                    wall += pose_s
+                    ages.append(wall - o.stamp)
+    return est, out, np.array(ages)
+
+
+def test_a_node_behind_skips_stale_poses_and_keeps_up(table, stamp_order):
+    """Per second of input: 432 messages at 0.5 ms and 30 poses at 30 ms, 1.1 s of work.
+    Queueing all of it, poses end seconds old; shedding the poses of frames completed by a
+    sample that waited over 0.1 s, every published pose is fresh, most are still
+    published, and those are the poses of stamp order (states honest, no extra LOST)."""
+    look = max(SETTINGS.window_offsets) / SETTINGS.rate_hz
+    _, _, queued = overloaded(table, 0.5e-3, 30e-3, 0.0)
+    assert queued.max() - look > 2.0                  # the backlog only grows
+    est, out, ages = overloaded(table, 0.5e-3, 30e-3, 0.1)
+    got, ref = poses(out), poses(stamp_order)
+    assert est.poses_skipped > 30
+    assert len(got) + est.poses_skipped >= len(ref) - 2
+    assert len(got) > 0.6 * len(ref)
+    assert np.percentile(ages - look, 99) < 0.1 + 0.1   # delay bound + one pose's work
+    assert count(out, State.LOST) == 0
+    assert count(out, State.DEGRADED) <= count(stamp_order, State.DEGRADED) + 3
+    common = sorted(set(got) & set(ref))
+    assert len(common) == len(got)
+    # A skipped stretch restarts the output filter and eq. 11 from eq. 10: close to the
+    # stamp-order pose (which was smoothed through), not equal.
+    body = np.median([np.abs(got[f].body_positions - ref[f].body_positions).max()
+                      for f in common])
+    assert body < 5e-3

@@ -57,6 +57,14 @@ PARAMETERS = (
     ParameterSpec("head_tracker_frame", "hmd", "the tracked frame on /tf (source tf)"),
     ParameterSpec("publish_skeleton_tf", False, "TF for every joint, not only the root"),
     ParameterSpec("publish_markers", True, "visualization_msgs/MarkerArray on body/markers"),
+    ParameterSpec("markers_rate_hz", 15.0, "markers at most this often (0: every pose); "
+                  "RViz needs no more, and each costs time per pose"),
+    ParameterSpec("skeleton_tf_rate_hz", 0.0, "joint TF (publish_skeleton_tf) at most this "
+                  "often (0: every pose); the root TF goes out with every pose"),
+    ParameterSpec("max_queue_delay_s", 0.1, "behind by more (a sample waited this long "
+                  "in this node's queue: a busy machine), the poses of the frames it "
+                  "completes are skipped so that the node catches up with fresh data "
+                  "instead of publishing stale poses (0: never skip)"),
     ParameterSpec("bone_offsets_file", "", "the user's bones (the skeleton of every pose "
                   "and of robot_description): YAML joint -> [x, y, z] m (empty: the "
                   "config's skeleton.bones_file, else the bones measured at calibration: "
@@ -93,6 +101,11 @@ class EstimatorNode(Node):
         self.prefix = topics.body_prefix(self.body_id)
         self.skeleton_tf = bool(p["publish_skeleton_tf"])
         self.with_markers = bool(p["publish_markers"])
+        self.markers_period = _period(p, "markers_rate_hz")
+        self.skeleton_tf_period = _period(p, "skeleton_tf_rate_hz")
+        self.max_queue_delay_ns = _nonnegative(p, "max_queue_delay_s") * 1e9
+        self._last_markers = -math.inf          # stamp of the last markers / joint TF sent
+        self._last_skeleton_tf = -math.inf
         self.calibration_timeout = float(p["calibration_timeout_s"])
         source = str(p["head_tracker_source"])
         if source not in ("topic", "tf"):
@@ -179,18 +192,30 @@ class EstimatorNode(Node):
     # -- inputs --------------------------------------------------------------------------
 
     def _imu_callback(self, site: str):
-        def on_imu(msg: Imu) -> None:
+        def on_imu(msg: Imu, info) -> None:
             t0 = time.perf_counter()
             stamp, q, acc = cv.from_imu(msg)
             self.frame_ids[site] = msg.header.frame_id
             self.last_receive = t0
             with self.lock:
+                self.estimator.skip_poses = self._behind(info)
                 self.clock_map.observe(self._now(), stamp)
                 self.estimator.push_imu(site, stamp, q, acc)
                 self._publish_outputs(t0)
         return on_imu
 
-    def _on_head_pose(self, msg: PoseStamped) -> None:
+    def _behind(self, info) -> bool:
+        """Whether the message waited longer than ``max_queue_delay_s`` between the
+        middleware receiving it and this callback: the node is behind, newer samples are
+        queued, and a pose of the frame it completes would be stale when published.
+        By the receive time, not the stamps, so a slowed or sped-up bag replay is judged
+        by the same rule."""
+        received = info.get("received_timestamp", 0) if info else 0
+        if not received or not self.max_queue_delay_ns:
+            return False
+        return time.time_ns() - received > self.max_queue_delay_ns
+
+    def _on_head_pose(self, msg: PoseStamped, info) -> None:
         t0 = time.perf_counter()
         stamp, p, q = cv.from_pose_stamped(msg)
         self.frame_ids["head_tracker"] = msg.header.frame_id
@@ -201,11 +226,12 @@ class EstimatorNode(Node):
             return
         self.last_receive = t0
         with self.lock:
+            self.estimator.skip_poses = self._behind(info)
             self.clock_map.observe(self._now(), stamp)
             self.estimator.push_tracker(stamp, p, q)
             self._publish_outputs(t0)
 
-    def _on_tf(self, msg: TFMessage) -> None:
+    def _on_tf(self, msg: TFMessage, info) -> None:
         """Head tracker from /tf: compose the newest transforms from the tracking frame down
         to the tracked frame (VRPN, Vive and OpenXR bridges publish such chains)."""
         t0 = time.perf_counter()
@@ -225,6 +251,7 @@ class EstimatorNode(Node):
         self.frame_ids["head_tracker"] = root
         self.last_receive = t0
         with self.lock:
+            self.estimator.skip_poses = self._behind(info)
             self.clock_map.observe(self._now(), stamp)
             self.estimator.push_tracker(stamp, p, q)
             self._publish_outputs(t0)
@@ -271,6 +298,7 @@ class EstimatorNode(Node):
         with self.lock:
             now = self.clock_map.stamp_now(self._now())
             if now is not None:
+                self.estimator.skip_poses = False
                 self.estimator.tick(now - quiet)
                 self._publish_outputs(t0)
 
@@ -305,16 +333,26 @@ class EstimatorNode(Node):
         hips = skeleton.JOINT_INDEX["Hips"]
         tfs = [cv.transform(stamp, self.frame, self.prefix + "body_root",
                             out.positions[hips], out.orientations[hips])]
-        if self.skeleton_tf:
+        if self.skeleton_tf and self._due(stamp, "_last_skeleton_tf", self.skeleton_tf_period):
             tfs.append(cv.transform(stamp, self.prefix + "body_root", self.prefix + "Hips",
                                     np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])))
             for parent, child, tr, q in body_model.skeleton_transforms(out.positions,
                                                                        out.orientations):
                 tfs.append(cv.transform(stamp, self.prefix + parent, self.prefix + child, tr, q))
         self.pub_tf.publish(TFMessage(transforms=tfs))
-        if self.with_markers and self.pub_markers.get_subscription_count():
+        if (self.with_markers and self._due(stamp, "_last_markers", self.markers_period)
+                and self.pub_markers.get_subscription_count()):
             self.pub_markers.publish(markers.skeleton_markers(
                 stamp, self.frame, out.positions, self.body_id, int(out.state)))
+
+    def _due(self, stamp: float, last: str, period: float) -> bool:
+        """Whether an output limited to one per ``period`` (stamps) is due at ``stamp``
+        (and if so, mark it sent). A stamp going back (a new timeline) is due at once."""
+        previous = getattr(self, last)
+        if period > 0 and previous <= stamp < previous + period - 1e-6:
+            return False
+        setattr(self, last, stamp)
+        return True
 
     def _publish_joint_state(self, out: PoseEstimate) -> None:
         names, angles = body_model.joint_state(out.orientations)
@@ -346,7 +384,8 @@ class EstimatorNode(Node):
                   "calibration_quality": "" if rep is None else f"{rep.quality:.2f}",
                   "latency_p50_ms": f"{np.percentile(lat, 50):.2f}" if lat.size else "",
                   "latency_p99_ms": f"{np.percentile(lat, 99):.2f}" if lat.size else "",
-                  "lookahead_ms": f"{self.estimator.lookahead_s * 1e3:.1f}"}
+                  "lookahead_ms": f"{self.estimator.lookahead_s * 1e3:.1f}",
+                  "poses_skipped_behind": self.estimator.poses_skipped}
         main.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         diag.status.append(main)
         timeouts = self.estimator.settings.timeouts
@@ -469,6 +508,19 @@ class EstimatorNode(Node):
         if key not in self._warned:
             self._warned.add(key)
             self.get_logger().warning(text)
+
+
+def _nonnegative(p: dict, name: str) -> float:
+    value = float(p[name])
+    if not (math.isfinite(value) and value >= 0):
+        raise ValueError(f"parameter {name}: a number >= 0, got {p[name]!r}")
+    return value
+
+
+def _period(p: dict, name: str) -> float:
+    """Seconds between two outputs limited by the rate parameter ``name`` (0: no limit)."""
+    rate = _nonnegative(p, name)
+    return 1.0 / rate if rate else 0.0
 
 
 def _body_pose_type():

@@ -34,7 +34,9 @@ Data flow per body:
 
 API: ``Estimator(settings, model=None)``; ``push_imu(site, stamp, q_wxyz, acc)`` and
 ``push_tracker(stamp, position, q_wxyz)`` (True if accepted); ``tick(now)`` when inputs may
-be silent; ``pop()`` -> ``PoseEstimate`` list; ``sensors()`` -> per-input ``SensorHealth``;
+be silent; ``pop()`` -> ``PoseEstimate`` list; ``skip_poses`` (a caller that is behind sheds
+the poses of the frames that complete while it is set, counted in ``poses_skipped``);
+``sensors()`` -> per-input ``SensorHealth``;
 ``calibration`` (latest ``CalibrationReport``), ``request_calibration()``,
 ``calibrate_now()``, ``reset_heading()`` (eq. 7 only), ``calibration_state()`` /
 ``load_calibration_state()`` (saved per user), ``resync()`` (new timeline, calibration
@@ -145,6 +147,11 @@ class Estimator:
         self.timeline_resets = 0
         self.frames_skipped = 0
         self.outputs_dropped = 0
+        # Set by a caller that is behind (a node whose queue holds samples older than it
+        # wants poses to be): frames still resolve (inputs, calibration, states) but no
+        # pose is computed or output, so it catches up instead of queueing stale work.
+        self.skip_poses = False
+        self.poses_skipped = 0
         self._outputs: deque[PoseEstimate] = deque()
         self._max_outputs = 4096
         self.keep_inputs = False        # attach each model input window to its output
@@ -641,6 +648,9 @@ class Estimator:
         """Output for centre frame n - lookahead, now that frame n is in."""
         c = n - self.lookahead
         if c < self._clock_start:
+            return
+        if self.skip_poses:
+            self.poses_skipped += 1
             return
         state, reason = self._status[n]
         if self._calib is None or state == State.WAITING:
