@@ -81,8 +81,6 @@ EULER_ORDERS: dict[str, str] = {
 BALL_JOINTS: tuple[str, ...] = skeleton.JOINTS[1:]
 _BALL_INDEX = np.array([skeleton.JOINT_INDEX[j] for j in BALL_JOINTS], dtype=np.int64)
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
-_BY_ORDER = {o: np.array([n for n, j in enumerate(BALL_JOINTS) if EULER_ORDERS[j] == o])
-             for o in sorted(set(EULER_ORDERS.values()))}
 
 # Visuals: what RViz's RobotModel draws (radii and end segments in metres).
 _JOINT_RADIUS = 0.03
@@ -119,16 +117,45 @@ def euler_from_matrix(m: np.ndarray, order: str) -> np.ndarray:
     i, j, k = (_AXIS_INDEX[c] for c in order)
     s = 1.0 if (j - i) % 3 == 1 else -1.0       # +1 for cyclic orders (xyz, yzx, zxy)
     m = np.asarray(m, dtype=np.float64)
-    cos_mid = np.hypot(m[..., i, i], m[..., i, j])
-    mid = np.arctan2(s * m[..., i, k], cos_mid)
-    inner = np.where(cos_mid < 1e-12, 0.0, np.arctan2(-s * m[..., i, j], m[..., i, i]))
+    return _euler((m[..., i, i], m[..., i, j], m[..., i, k], m[..., k, j], m[..., k, i],
+                   m[..., j, j], m[..., j, i]), s)
+
+
+def _euler(entries: Sequence[np.ndarray] | np.ndarray, s: float | np.ndarray) -> np.ndarray:
+    """``euler_from_matrix`` from the 7 entries it reads, m_ii m_ij m_ik m_kj m_ki m_jj m_ji
+    (s: +1 for cyclic orders), so that joints of different orders go in one batch."""
+    m_ii, m_ij, m_ik, m_kj, m_ki, m_jj, m_ji = entries
+    cos_mid = np.hypot(m_ii, m_ij)
+    mid = np.arctan2(s * m_ik, cos_mid)
+    inner = np.where(cos_mid < 1e-12, 0.0, np.arctan2(-s * m_ij, m_ii))
     # The outer angle from what is left once the inner one is undone: column j of
     # M Rc(inner)^T is Ra(outer) e_j whatever the middle angle, so near gimbal lock (where
     # outer and inner are ill-conditioned apart) the three still reproduce M to rounding.
-    col = (np.cos(inner)[..., None] * m[..., :, j]
-           + s * np.sin(inner)[..., None] * m[..., :, i])
-    outer = np.arctan2(s * col[..., k], col[..., j])
+    cos_in, sin_in = np.cos(inner), s * np.sin(inner)
+    col_k = cos_in * m_kj + sin_in * m_ki
+    col_j = cos_in * m_jj + sin_in * m_ji
+    outer = np.arctan2(s * col_k, col_j)
     return np.stack([outer, mid, inner], axis=-1)
+
+
+def _ball_entries() -> tuple[np.ndarray, np.ndarray]:
+    """Per ball joint the row-major indices of the 7 matrix entries ``_euler`` reads and
+    its sign s, for one gather over all joints whatever their Euler order."""
+    idx, sign = [], []
+    for j in BALL_JOINTS:
+        a, b, c = (_AXIS_INDEX[x] for x in EULER_ORDERS[j])
+        idx.append([3 * a + a, 3 * a + b, 3 * a + c, 3 * c + b, 3 * c + a, 3 * b + b,
+                    3 * b + a])
+        sign.append(1.0 if (b - a) % 3 == 1 else -1.0)
+    return np.array(idx, dtype=np.int64), np.array(sign)
+
+
+_BALL_ENTRIES, _BALL_SIGN = _ball_entries()
+_BALL_ENTRIES = _BALL_ENTRIES.T                   # entry-major: each entry's 20 joints contiguous
+_BALL_ROWS = np.arange(len(BALL_JOINTS))[None, :]
+_BALL_PARENTS = skeleton.PARENTS[_BALL_INDEX]
+_BONE_NAMES = tuple((skeleton.JOINTS[int(skeleton.PARENTS[c])], skeleton.JOINTS[int(c)])
+                    for c in _BALL_INDEX)
 
 
 def _as_orientations(orientations_wxyz: np.ndarray, what: str) -> np.ndarray:
@@ -153,11 +180,11 @@ def joint_state(orientations_wxyz: np.ndarray, prefix: str = ""
     """
     q = _as_orientations(orientations_wxyz, "joint_state")
     local = skeleton.local_from_global(q)[..., _BALL_INDEX, :]
-    m = rot.to_matrix(local)
-    angles = np.empty(q.shape[:-2] + (len(BALL_JOINTS), 3))
-    for order, idx in _BY_ORDER.items():          # one batched call per Euler order
-        angles[..., idx, :] = euler_from_matrix(m[..., idx, :, :], order)
-    return revolute_joint_names(prefix), angles.reshape(q.shape[:-2] + (3 * len(BALL_JOINTS),))
+    m = rot.to_matrix(local).reshape(local.shape[:-1] + (9,))
+    e = m[..., _BALL_ROWS, _BALL_ENTRIES]          # (..., 7, 20): all joints in one batch
+    angles = _euler(np.moveaxis(e, -2, 0), _BALL_SIGN)
+    names = list(REVOLUTE_JOINTS) if not prefix else revolute_joint_names(prefix)
+    return names, angles.reshape(q.shape[:-2] + (3 * len(BALL_JOINTS),))
 
 
 def local_rotations(joint_positions: np.ndarray) -> np.ndarray:
@@ -193,12 +220,9 @@ def skeleton_transforms(positions: np.ndarray, orientations: np.ndarray
     if q.shape != (skeleton.NUM_JOINTS, 4):
         raise ValueError(f"skeleton_transforms: one pose only, got {q.shape}")
     local = skeleton.local_from_global(q)
-    out = []
-    for c in _BALL_INDEX:
-        par = int(skeleton.PARENTS[c])
-        tr = rot.rotate(rot.conjugate(q[par]), p[c] - p[par])
-        out.append((skeleton.JOINTS[par], skeleton.JOINTS[c], tr, local[c]))
-    return out
+    tr = rot.rotate(rot.conjugate(q[_BALL_PARENTS]), p[_BALL_INDEX] - p[_BALL_PARENTS])
+    return [(par, child, tr[n], local[c])
+            for n, ((par, child), c) in enumerate(zip(_BONE_NAMES, _BALL_INDEX, strict=True))]
 
 
 def bone_offsets_from_positions(positions: np.ndarray, orientations: np.ndarray) -> np.ndarray:

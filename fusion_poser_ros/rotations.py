@@ -31,85 +31,119 @@ def conjugate(q: Array) -> Array:
     return np.asarray(q) * np.array([1.0, -1.0, -1.0, -1.0])
 
 
+# Hamilton product as a bilinear table: (a * b)_k = sum_ij a_i b_j _HAMILTON[4 i + j, k].
+_HAMILTON = np.zeros((16, 4))
+for _i, _j, _k, _sign in (
+        (0, 0, 0, 1), (1, 1, 0, -1), (2, 2, 0, -1), (3, 3, 0, -1),
+        (0, 1, 1, 1), (1, 0, 1, 1), (2, 3, 1, 1), (3, 2, 1, -1),
+        (0, 2, 2, 1), (1, 3, 2, -1), (2, 0, 2, 1), (3, 1, 2, 1),
+        (0, 3, 3, 1), (1, 2, 3, 1), (2, 1, 3, -1), (3, 0, 3, 1)):
+    _HAMILTON[4 * _i + _j, _k] = _sign
+
+# Up to this many input values one outer product and one small matmul (4 numpy calls) beat
+# the 40 calls of the component form, whose per-call overhead dominates on a live frame's
+# ~21 quaternions; above it the component form is faster (memory-bound, no 16-wide temp).
+_SMALL = 2048
+
+
 def multiply(a: Array, b: Array) -> Array:
     """Hamilton product a * b (apply b first, then a)."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
+    if a.size <= _SMALL and b.size <= _SMALL:     # (np.broadcast_shapes alone costs ~3 us)
+        outer = a[..., :, None] * b[..., None, :]
+        return outer.reshape(outer.shape[:-2] + (16,)) @ _HAMILTON
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
+
+
+_NEXT = np.array([1, 2, 0])
+_PREV = np.array([2, 0, 1])
+_Q_NEXT = _NEXT + 1          # the same on the vector part of a quaternion (w, x, y, z)
+_Q_PREV = _PREV + 1
 
 
 def cross(a: Array, b: Array) -> Array:
-    # Explicit components: np.cross costs ~80 us per call on the tiny arrays of a live frame.
-    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
-    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
+    # Cyclic index form: np.cross costs ~80 us per call on the tiny arrays of a live frame,
+    # and 4 gathers are cheaper than 6 component views plus a stack.
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    return a[..., _NEXT] * b[..., _PREV] - a[..., _PREV] * b[..., _NEXT]
+
+
+# The rotation matrix is quadratic in q: m = I + (q_i q_j over i <= j) @ _MATRIX, products
+# in the order ww wx wy wz xx xy xz yy yz zz, entries row-major (the 1 - 2 (y y + z z) form,
+# as for any q, not only unit ones).
+_PAIR_I, _PAIR_J = np.triu_indices(4)
+_MATRIX = np.zeros((10, 9))
+for _entry, _terms in enumerate((
+        ((7, -2), (9, -2)), ((5, 2), (3, -2)), ((6, 2), (2, 2)),
+        ((5, 2), (3, 2)), ((4, -2), (9, -2)), ((8, 2), (1, -2)),
+        ((6, 2), (2, -2)), ((8, 2), (1, 2)), ((4, -2), (7, -2)))):
+    for _pair, _coef in _terms:
+        _MATRIX[_pair, _entry] = _coef
+# The same for rotate: (q_i q_j v_k) @ _ROTATE = (m - I) v, rows pair-major.
+_ROTATE = _MATRIX.reshape(10, 3, 3).transpose(0, 2, 1).reshape(30, 3)
+_MATRIX_DIAG = np.array([0, 4, 8])
 
 
 def rotate(q: Array, v: Array) -> Array:
     """Rotate vectors v (..., 3) by unit quaternions q (..., 4)."""
     q = np.asarray(q, dtype=np.float64)
     v = np.asarray(v, dtype=np.float64)
-    w = q[..., :1]
-    u = q[..., 1:]
-    t = 2.0 * cross(u, v)
-    return v + w * t + cross(u, t)
+    if q.size <= _SMALL and v.size <= _SMALL:
+        # v + (to_matrix(q) - I) v as one table of the products q_i q_j v_k (5 calls).
+        o = (q[..., _PAIR_I] * q[..., _PAIR_J])[..., :, None] * v[..., None, :]
+        return v + o.reshape(o.shape[:-2] + (30,)) @ _ROTATE
+    # v + w t + u x t with t = 2 u x v; the cross products gather u straight from q.
+    t = q[..., _Q_NEXT] * v[..., _PREV] - q[..., _Q_PREV] * v[..., _NEXT]
+    t *= 2.0
+    out = q[..., _Q_NEXT] * t[..., _PREV] - q[..., _Q_PREV] * t[..., _NEXT]
+    out += v
+    out += q[..., :1] * t
+    return out
 
 
 def to_matrix(q: Array) -> Array:
     q = np.asarray(q, dtype=np.float64)
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    m = np.stack(
-        [
-            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-        ],
-        axis=-1,
-    )
+    m = (q[..., _PAIR_I] * q[..., _PAIR_J]) @ _MATRIX
+    m[..., _MATRIX_DIAG] += 1.0
     return m.reshape(q.shape[:-1] + (3, 3))
+
+
+# Shepperd's method, branch-free: the symmetric matrix K = 4 q q^T of a rotation matrix is
+# linear in its 9 entries (K = 1 (diagonal) + m @ _SHEPPERD, m row-major), and each
+# row of K is q scaled by 4 q_k; the row with the largest diagonal is the best conditioned.
+_SHEPPERD = np.zeros((9, 16))
+for _row, _col, _entries in (
+        (0, 0, ((0, 1), (4, 1), (8, 1))), (1, 1, ((0, 1), (4, -1), (8, -1))),
+        (2, 2, ((0, -1), (4, 1), (8, -1))), (3, 3, ((0, -1), (4, -1), (8, 1))),
+        (0, 1, ((7, 1), (5, -1))), (0, 2, ((2, 1), (6, -1))), (0, 3, ((3, 1), (1, -1))),
+        (1, 2, ((1, 1), (3, 1))), (1, 3, ((2, 1), (6, 1))), (2, 3, ((5, 1), (7, 1)))):
+    for _entry, _sign in _entries:
+        _SHEPPERD[_entry, 4 * _row + _col] = _sign
+        _SHEPPERD[_entry, 4 * _col + _row] = _sign
+_DIAG4 = np.array([0, 5, 10, 15])
 
 
 def from_matrix(m: Array) -> Array:
     """Rotation matrices (..., 3, 3) to unit quaternions with w >= 0 (Shepperd's method)."""
     m = np.asarray(m, dtype=np.float64)
-    flat = m.reshape(-1, 3, 3)
-    out = np.empty((flat.shape[0], 4))
-    tr = np.trace(flat, axis1=1, axis2=2)
-    diag = np.stack([tr, flat[:, 0, 0], flat[:, 1, 1], flat[:, 2, 2]], axis=1)
+    k = m.reshape(-1, 9) @ _SHEPPERD
+    diag = k[:, _DIAG4] + 1.0
+    k[:, _DIAG4] = diag
+    # The row of the largest of trace, m00, m11, m22 (K's diagonal, in that order).
     best = np.argmax(diag, axis=1)
-    for case in range(4):
-        idx = best == case
-        if not np.any(idx):
-            continue
-        r = flat[idx]
-        if case == 0:
-            s = np.sqrt(1.0 + tr[idx]) * 2
-            out[idx] = np.stack([0.25 * s, (r[:, 2, 1] - r[:, 1, 2]) / s,
-                                 (r[:, 0, 2] - r[:, 2, 0]) / s, (r[:, 1, 0] - r[:, 0, 1]) / s], 1)
-        elif case == 1:
-            s = np.sqrt(1.0 + r[:, 0, 0] - r[:, 1, 1] - r[:, 2, 2]) * 2
-            out[idx] = np.stack([(r[:, 2, 1] - r[:, 1, 2]) / s, 0.25 * s,
-                                 (r[:, 0, 1] + r[:, 1, 0]) / s, (r[:, 0, 2] + r[:, 2, 0]) / s], 1)
-        elif case == 2:
-            s = np.sqrt(1.0 + r[:, 1, 1] - r[:, 0, 0] - r[:, 2, 2]) * 2
-            out[idx] = np.stack([(r[:, 0, 2] - r[:, 2, 0]) / s, (r[:, 0, 1] + r[:, 1, 0]) / s,
-                                 0.25 * s, (r[:, 1, 2] + r[:, 2, 1]) / s], 1)
-        else:
-            s = np.sqrt(1.0 + r[:, 2, 2] - r[:, 0, 0] - r[:, 1, 1]) * 2
-            out[idx] = np.stack([(r[:, 1, 0] - r[:, 0, 1]) / s, (r[:, 0, 2] + r[:, 2, 0]) / s,
-                                 (r[:, 1, 2] + r[:, 2, 1]) / s, 0.25 * s], 1)
-    out *= np.where(out[:, :1] < 0, -1.0, 1.0)
-    out /= np.linalg.norm(out, axis=1, keepdims=True)
+    out = k.reshape(-1, 4, 4)[np.arange(len(best)), best]
+    # One factor: |row| = 4 |q_k| normalises, the sign makes w >= 0.
+    out *= np.where(out[:, :1] < 0, -1.0, 1.0) / np.sqrt(np.sum(out * out, axis=1,
+                                                                 keepdims=True))
     return out.reshape(m.shape[:-2] + (4,))
 
 

@@ -100,6 +100,42 @@ def test_degenerate_targets_keep_p2():
     np.testing.assert_allclose(p_out, rb.fk_positions(q, bones, np.zeros(3)), atol=1e-12)
 
 
+def _reference_fit(q, p1, bones, joints):
+    """The fit's definition joint by joint, parents first (index order), FK each time."""
+    q = q.copy()
+    for j, name in enumerate(skeleton.JOINTS):
+        child = skeleton.MAIN_CHILD.get(name)
+        if child is None or j not in joints:
+            continue
+        c = skeleton.JOINT_INDEX[child]
+        pos = skeleton.positions_from_global(q, bones, p1[0])
+        q[j] = rot.multiply(rb._turn_between(pos[c] - pos[j], p1[c] - pos[j]), q[j])
+    return rot.canonical(q), skeleton.positions_from_global(q, bones, p1[0])
+
+
+@pytest.mark.parametrize("every", [False, True])
+def test_fit_in_stages_is_the_joint_by_joint_fit_and_fk_of_its_orientations(every):
+    """The batched stages give what turning one joint at a time does; the positions are FK
+    of the returned orientations; a batch is its frames one by one."""
+    rng = np.random.default_rng(8)
+    bones = random_offsets(rng)
+    q = random_quats(rng, (5, J))
+    p1 = rb.fk_positions(random_quats(rng, (5, J)), bones * 1.2, rng.normal(size=(5, 3)))
+    p1[1] += rng.normal(scale=0.2, size=(J, 3))
+    p1[2, skeleton.JOINT_INDEX["LeftLeg"]] = p1[2, skeleton.JOINT_INDEX["LeftUpLeg"]]
+    joints = range(J) if every else rb.FIT_JOINTS
+    q_out, p_out = rb.fit_to_positions(q, p1, bones, every_bone=every)
+    assert q_out.shape == q.shape and p_out.shape == p1.shape
+    np.testing.assert_allclose(p_out, rb.fk_positions(q_out, bones, p1[:, 0]), atol=1e-12)
+    for f in range(5):
+        want_q, want_p = _reference_fit(q[f], p1[f], bones, joints)
+        np.testing.assert_allclose(q_out[f], want_q, atol=1e-12)
+        np.testing.assert_allclose(p_out[f], want_p, atol=1e-12)
+        one_q, one_p = rb.fit_to_positions(q[f], p1[f], bones, every_bone=every)
+        np.testing.assert_allclose(one_q, q_out[f], atol=1e-12)
+        np.testing.assert_allclose(one_p, p_out[f], atol=1e-12)
+
+
 def test_unknown_mode_is_refused_naming_the_key(tmp_path):
     text = (load_estimator_settings().source and
             open(load_estimator_settings().source, encoding="utf-8").read())

@@ -39,23 +39,61 @@ FIT_JOINTS = tuple(skeleton.JOINT_INDEX[j] for j in (
     "LeftUpLeg", "LeftLeg", "RightUpLeg", "RightLeg"))
 
 
-def _levels(turned_joints) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-    """Per depth of the tree: (joints turned, their main children, every child, its parent)
-    so that one level is a handful of batched operations."""
-    depth = np.zeros(skeleton.NUM_JOINTS, dtype=np.int64)
+# FK with global orientations needs no chain product: each joint's offset from its parent,
+# d[c] = R_parent(c) bones[c], depends on one orientation only, so every position is the
+# Hips plus a sum of offsets, one 0/1 matmul: _ANCESTOR[j, c - 1] = 1 where joint c (not
+# the root) is j or one of j's ancestors.
+_PARENT = skeleton.PARENTS[1:]          # parent of joints 1..20, d's rows
+
+
+def _ancestors() -> np.ndarray:
+    a = np.zeros((skeleton.NUM_JOINTS, skeleton.NUM_JOINTS - 1))
     for j in range(1, skeleton.NUM_JOINTS):
-        depth[j] = depth[skeleton.PARENTS[j]] + 1
+        a[j] = a[skeleton.PARENTS[j]]
+        a[j, j - 1] = 1.0
+    return a
+
+
+_ANCESTOR = _ancestors()
+
+
+def _sum_offsets(d: np.ndarray) -> np.ndarray:
+    """_ANCESTOR @ d for offsets d (..., 20, 3): one matmul for a frame, one gemm over all
+    frames of a batch (a stacked matmul would be one small BLAS call per frame)."""
+    if d.ndim == 2:
+        return _ANCESTOR @ d
+    return np.moveaxis(np.tensordot(_ANCESTOR, d, axes=(1, -2)), 0, -2)
+
+
+def _stages(turned_joints) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Turned joints grouped so that one group is a handful of batched operations: the
+    stage of a turned joint is the number of turned joints on its path from the root,
+    itself included. Turning a joint moves only its descendants, and no joint of a stage
+    is another's ancestor, so a stage needs only the fitted positions of earlier ones (as
+    parents first, depth by depth). Per stage: (joints turned, their main children, every
+    child of a turned joint, that child's parent)."""
+    turned = np.zeros(skeleton.NUM_JOINTS, dtype=bool)
+    turned[np.asarray(turned_joints, dtype=np.int64)] = True
+    turned &= _MAIN_CHILD >= 0
+    stage = np.zeros(skeleton.NUM_JOINTS, dtype=np.int64)
+    for j in range(skeleton.NUM_JOINTS):
+        stage[j] = (stage[skeleton.PARENTS[j]] if j else 0) + turned[j]
     out = []
-    for d in range(int(depth.max())):
-        at = np.flatnonzero(depth == d)
-        turned = at[(_MAIN_CHILD[at] >= 0) & np.isin(at, turned_joints)]
-        kids = np.flatnonzero(depth == d + 1)
-        out.append((turned, _MAIN_CHILD[turned], kids, skeleton.PARENTS[kids]))
+    for s in range(1, int(stage.max()) + 1):
+        at = np.flatnonzero(turned & (stage == s))
+        kids = np.flatnonzero(np.isin(skeleton.PARENTS, at))
+        out.append((at, _MAIN_CHILD[at], kids, skeleton.PARENTS[kids]))
     return out
 
 
-_LEVELS = _levels(FIT_JOINTS)
-_ALL_LEVELS = _levels(np.arange(skeleton.NUM_JOINTS))
+_STAGES = _stages(FIT_JOINTS)
+_ALL_STAGES = _stages(np.arange(skeleton.NUM_JOINTS))
+_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+# (a . b, a x b) from the 9 products a_i b_j (row 3 i + j): one small matmul.
+_DOT_CROSS = np.zeros((9, 4))
+for _row, _col, _sign in ((0, 0, 1), (4, 0, 1), (8, 0, 1), (5, 1, 1), (7, 1, -1),
+                          (6, 2, 1), (2, 2, -1), (1, 3, 1), (3, 3, -1)):
+    _DOT_CROSS[_row, _col] = _sign
 
 
 def _turn_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -63,26 +101,27 @@ def _turn_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     (nearly) zero against a, or a and b are (nearly) opposite (no unique smallest turn).
     Not ``rotations.between_vectors``: that one divides by |b| and picks an axis for
     opposite vectors, where keeping P2's bone is the right answer here."""
-    na = np.linalg.norm(a, axis=-1)
-    nb = np.linalg.norm(b, axis=-1)
-    w = na * nb + np.sum(a * b, axis=-1)           # |a||b| (1 + cos): half-angle form
-    ok = (nb > 1e-3 * na) & (w > 1e-3 * na * nb)
-    q = np.concatenate([w[..., None], rot.cross(a, b)], axis=-1)
-    q = np.where(ok[..., None], q, np.array([1.0, 0.0, 0.0, 0.0]))
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+    # sqrt(sum(x * x)) is what np.linalg.norm computes, without its per-call overhead.
+    na = np.sqrt(np.sum(a * a, axis=-1))
+    nb = np.sqrt(np.sum(b * b, axis=-1))
+    nanb = na * nb
+    o = a[..., :, None] * b[..., None, :]
+    q = o.reshape(o.shape[:-2] + (9,)) @ _DOT_CROSS
+    q[..., 0] += nanb                              # |a||b| (1 + cos): half-angle form
+    ok = (nb > 1e-3 * na) & (q[..., 0] > 1e-3 * nanb)
+    q = np.where(ok[..., None], q, _IDENTITY)
+    return q / np.sqrt(np.sum(q * q, axis=-1, keepdims=True))
 
 
 def fk_positions(orientations: np.ndarray, bones: np.ndarray, hips: np.ndarray) -> np.ndarray:
     """Joint positions (..., 21, 3) of global orientations (..., 21, 4) through ``bones``
     (21, 3), each joint in its parent's frame, with the Hips at ``hips`` (..., 3): as
-    ``skeleton.positions_from_global``, one tree depth per step (a live frame is small)."""
+    ``skeleton.positions_from_global``, all offsets in one batched rotation (a live frame
+    is small)."""
     q = np.asarray(orientations, dtype=np.float64)
     bones = np.asarray(bones, dtype=np.float64)
-    out = np.empty(q.shape[:-1] + (3,))
-    out[..., 0, :] = hips
-    for _, _, kids, parents in _LEVELS:
-        out[..., kids, :] = out[..., parents, :] + rot.rotate(q[..., parents, :], bones[kids])
-    return out
+    d = rot.rotate(q[..., _PARENT, :], bones[1:])
+    return np.asarray(hips, dtype=np.float64)[..., None, :] + _sum_offsets(d)
 
 
 def fit_to_positions(orientations: np.ndarray, positions: np.ndarray, bones: np.ndarray,
@@ -100,14 +139,15 @@ def fit_to_positions(orientations: np.ndarray, positions: np.ndarray, bones: np.
     q = np.array(orientations, dtype=np.float64)
     p1 = np.asarray(positions, dtype=np.float64)
     bones = np.asarray(bones, dtype=np.float64)
-    out = np.empty_like(p1)
-    out[..., 0, :] = p1[..., 0, :]
-    for turned, main, kids, parents in (_ALL_LEVELS if every_bone else _LEVELS):
-        if len(turned):
-            bone = rot.rotate(q[..., turned, :], bones[main])
-            turn = _turn_between(bone, p1[..., main, :] - out[..., turned, :])
-            q[..., turned, :] = rot.multiply(turn, q[..., turned, :])
-        out[..., kids, :] = out[..., parents, :] + rot.rotate(q[..., parents, :], bones[kids])
+    hips = p1[..., :1, :]
+    d = rot.rotate(q[..., _PARENT, :], bones[1:])    # offsets, as in fk_positions
+    out = hips + _sum_offsets(d)
+    for turned, main, kids, parents in (_ALL_STAGES if every_bone else _STAGES):
+        # d[main - 1] is the turned joint's bone as P2 (and earlier stages) have it.
+        turn = _turn_between(d[..., main - 1, :], p1[..., main, :] - out[..., turned, :])
+        q[..., turned, :] = rot.multiply(turn, q[..., turned, :])
+        d[..., kids - 1, :] = rot.rotate(q[..., parents, :], bones[kids])
+        out = hips + _sum_offsets(d)
     return rot.canonical(q), out
 
 
