@@ -65,13 +65,14 @@ def _sum_offsets(d: np.ndarray) -> np.ndarray:
     return np.moveaxis(np.tensordot(_ANCESTOR, d, axes=(1, -2)), 0, -2)
 
 
-def _stages(turned_joints) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+def _stages(turned_joints) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                            np.ndarray, np.ndarray]]:
     """Turned joints grouped so that one group is a handful of batched operations: the
     stage of a turned joint is the number of turned joints on its path from the root,
     itself included. Turning a joint moves only its descendants, and no joint of a stage
     is another's ancestor, so a stage needs only the fitted positions of earlier ones (as
     parents first, depth by depth). Per stage: (joints turned, their main children, every
-    child of a turned joint, that child's parent)."""
+    child of a turned joint, that child's parent), children also as rows of d (joint - 1)."""
     turned = np.zeros(skeleton.NUM_JOINTS, dtype=bool)
     turned[np.asarray(turned_joints, dtype=np.int64)] = True
     turned &= _MAIN_CHILD >= 0
@@ -82,7 +83,8 @@ def _stages(turned_joints) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.
     for s in range(1, int(stage.max()) + 1):
         at = np.flatnonzero(turned & (stage == s))
         kids = np.flatnonzero(np.isin(skeleton.PARENTS, at))
-        out.append((at, _MAIN_CHILD[at], kids, skeleton.PARENTS[kids]))
+        main = _MAIN_CHILD[at]
+        out.append((at, main, main - 1, kids, kids - 1, skeleton.PARENTS[kids]))
     return out
 
 
@@ -142,11 +144,12 @@ def fit_to_positions(orientations: np.ndarray, positions: np.ndarray, bones: np.
     hips = p1[..., :1, :]
     d = rot.rotate(q[..., _PARENT, :], bones[1:])    # offsets, as in fk_positions
     out = hips + _sum_offsets(d)
-    for turned, main, kids, parents in (_ALL_STAGES if every_bone else _STAGES):
-        # d[main - 1] is the turned joint's bone as P2 (and earlier stages) have it.
-        turn = _turn_between(d[..., main - 1, :], p1[..., main, :] - out[..., turned, :])
+    for turned, main, main_row, kids, kid_row, parents in (_ALL_STAGES if every_bone
+                                                           else _STAGES):
+        # d[main_row] is the turned joint's bone as P2 (and earlier stages) have it.
+        turn = _turn_between(d[..., main_row, :], p1[..., main, :] - out[..., turned, :])
         q[..., turned, :] = rot.multiply(turn, q[..., turned, :])
-        d[..., kids - 1, :] = rot.rotate(q[..., parents, :], bones[kids])
+        d[..., kid_row, :] = rot.rotate(q[..., parents, :], bones[kids])
         out = hips + _sum_offsets(d)
     return rot.canonical(q), out
 
