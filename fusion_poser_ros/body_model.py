@@ -179,7 +179,8 @@ def joint_state(orientations_wxyz: np.ndarray, prefix: str = ""
     R_parent^-1 R_child. The root's orientation is not a joint: it is the TF to body_root.
     """
     q = _as_orientations(orientations_wxyz, "joint_state")
-    local = skeleton.local_from_global(q)[..., _BALL_INDEX, :]
+    # R_parent^-1 R_child of the ball joints only (skeleton.local_from_global's product).
+    local = rot.multiply(rot.conjugate(q[..., _BALL_PARENTS, :]), q[..., _BALL_INDEX, :])
     m = rot.to_matrix(local).reshape(local.shape[:-1] + (9,))
     e = m[..., _BALL_ROWS, _BALL_ENTRIES]          # (..., 7, 20): all joints in one batch
     angles = _euler(np.moveaxis(e, -2, 0), _BALL_SIGN)
@@ -219,10 +220,10 @@ def skeleton_transforms(positions: np.ndarray, orientations: np.ndarray
     q = _as_orientations(orientations, "skeleton_transforms")
     if q.shape != (skeleton.NUM_JOINTS, 4):
         raise ValueError(f"skeleton_transforms: one pose only, got {q.shape}")
-    local = skeleton.local_from_global(q)
-    tr = rot.rotate(rot.conjugate(q[_BALL_PARENTS]), p[_BALL_INDEX] - p[_BALL_PARENTS])
-    return [(par, child, tr[n], local[c])
-            for n, ((par, child), c) in enumerate(zip(_BONE_NAMES, _BALL_INDEX, strict=True))]
+    inverse = rot.conjugate(q[_BALL_PARENTS])     # R_parent^-1 of every bone at once
+    tr = rot.rotate(inverse, p[_BALL_INDEX] - p[_BALL_PARENTS])
+    local = rot.multiply(inverse, q[_BALL_INDEX])
+    return [(par, child, tr[n], local[n]) for n, (par, child) in enumerate(_BONE_NAMES)]
 
 
 def bone_offsets_from_positions(positions: np.ndarray, orientations: np.ndarray) -> np.ndarray:

@@ -15,8 +15,9 @@ Array = np.ndarray
 def normalize(q: Array) -> Array:
     """Unit quaternions; raises on zero or non-finite input so bad data never propagates."""
     q = np.asarray(q, dtype=np.float64)
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
-    if not np.all(np.isfinite(n)) or np.any(n < 1e-12):
+    # What np.linalg.norm computes, without its overhead; min/max: NaN fails the >=.
+    n = np.sqrt(np.sum(q * q, axis=-1, keepdims=True))
+    if n.size and not (n.min() >= 1e-12 and n.max() < np.inf):
         raise ValueError("quaternion with zero or non-finite norm")
     return q / n
 
