@@ -41,9 +41,10 @@ for _i, _j, _k, _sign in (
         (0, 3, 3, 1), (1, 2, 3, 1), (2, 1, 3, -1), (3, 0, 3, 1)):
     _HAMILTON[4 * _i + _j, _k] = _sign
 
-# Up to this many input values one outer product and one small matmul (4 numpy calls) beat
-# the 40 calls of the component form, whose per-call overhead dominates on a live frame's
-# ~21 quaternions; above it the component form is faster (memory-bound, no 16-wide temp).
+# Up to this many input values (per argument) multiply, rotate and to_matrix use one outer
+# product and one small matmul of a product table (~5 numpy calls, against ~40 of the
+# component form, whose per-call overhead dominates on a live frame's ~21 quaternions);
+# above it the component form is faster (memory-bound, no 10- to 30-wide temporaries).
 _SMALL = 2048
 
 
@@ -64,18 +65,11 @@ def multiply(a: Array, b: Array) -> Array:
     return out
 
 
-_NEXT = np.array([1, 2, 0])
-_PREV = np.array([2, 0, 1])
-_Q_NEXT = _NEXT + 1          # the same on the vector part of a quaternion (w, x, y, z)
-_Q_PREV = _PREV + 1
-
-
 def cross(a: Array, b: Array) -> Array:
-    # Cyclic index form: np.cross costs ~80 us per call on the tiny arrays of a live frame,
-    # and 4 gathers are cheaper than 6 component views plus a stack.
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    return a[..., _NEXT] * b[..., _PREV] - a[..., _PREV] * b[..., _NEXT]
+    # Explicit components: np.cross costs ~80 us per call on the tiny arrays of a live frame.
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
 
 
 # The rotation matrix is quadratic in q: m = I + (q_i q_j over i <= j) @ _MATRIX, products
@@ -102,19 +96,27 @@ def rotate(q: Array, v: Array) -> Array:
         # v + (to_matrix(q) - I) v as one table of the products q_i q_j v_k (5 calls).
         o = (q[..., _PAIR_I] * q[..., _PAIR_J])[..., :, None] * v[..., None, :]
         return v + o.reshape(o.shape[:-2] + (30,)) @ _ROTATE
-    # v + w t + u x t with t = 2 u x v; the cross products gather u straight from q.
-    t = q[..., _Q_NEXT] * v[..., _PREV] - q[..., _Q_PREV] * v[..., _NEXT]
-    t *= 2.0
-    out = q[..., _Q_NEXT] * t[..., _PREV] - q[..., _Q_PREV] * t[..., _NEXT]
-    out += v
-    out += q[..., :1] * t
-    return out
+    w = q[..., :1]
+    u = q[..., 1:]
+    t = 2.0 * cross(u, v)
+    return v + w * t + cross(u, t)
 
 
 def to_matrix(q: Array) -> Array:
     q = np.asarray(q, dtype=np.float64)
-    m = (q[..., _PAIR_I] * q[..., _PAIR_J]) @ _MATRIX
-    m[..., _MATRIX_DIAG] += 1.0
+    if q.size <= _SMALL:
+        m = (q[..., _PAIR_I] * q[..., _PAIR_J]) @ _MATRIX
+        m[..., _MATRIX_DIAG] += 1.0
+        return m.reshape(q.shape[:-1] + (3, 3))
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    m = np.stack(
+        [
+            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+        ],
+        axis=-1,
+    )
     return m.reshape(q.shape[:-1] + (3, 3))
 
 

@@ -82,9 +82,11 @@ def test_small_and_large_arrays_give_the_same_products():
     np.testing.assert_allclose(small_q, big_q, atol=1e-15)
     np.testing.assert_allclose(small_v, big_v, atol=1e-14)
     np.testing.assert_allclose(big_v, np.einsum("nij,nj->ni", rot.to_matrix(a), v), atol=1e-14)
+    small_m = np.concatenate([rot.to_matrix(a[i:i + 21]) for i in range(0, n, 21)])
+    np.testing.assert_allclose(small_m, rot.to_matrix(a), atol=1e-15)
     # broadcasting either way, and plain sequences
     np.testing.assert_allclose(rot.rotate(a[:3], [1.0, 2.0, 3.0]),
                                rot.rotate(a[:3], np.tile([1.0, 2.0, 3.0], (3, 1))))
     np.testing.assert_allclose(rot.multiply(a[0], b[:4]), rot.multiply(np.tile(a[0], (4, 1)),
                                                                        b[:4]))
-    np.testing.assert_allclose(rot.cross([1.0, 0, 0], [0, 1.0, 0]), [0, 0, 1.0])
+    np.testing.assert_allclose(rot.cross(np.array([1.0, 0, 0]), np.array([0, 1.0, 0])), [0, 0, 1.0])
