@@ -1,7 +1,7 @@
 """Live speed of the estimator node over DDS: latency per pose, CPU per body, bodies per machine.
 
     .venv/bin/python benchmarks/bench_ros.py [--bodies 1 2 4] [--seconds 12] [--take ID|FILE]
-                                              [--load N]
+                                              [--load N] [--config YAML] [--skeleton-tf]
 
 For each count N: N estimator nodes, each a real process in its own namespace
 (/body_<i>/..., body id i), and one rig process publishing a real take's virtual sensors to
@@ -17,6 +17,10 @@ every BodyPose. Printed per N:
   to pass the frame (up to one IMU period);
 - output rate per body (poses/s, 30 expected) and CPU per body (the node's process CPU
   seconds per wall second, from /proc), and the rig's CPU.
+- poses skipped per body because the node was behind (``max_queue_delay_s``: a sample
+  that waited too long in its queue completes its frame without a pose).
+--config: the nodes' estimator settings (default: what ``fusion-poser live`` runs,
+config/live.yaml's estimator_config); --skeleton-tf: TF for every joint too.
 --load N: N bounded CPU-burning processes (fusion_poser_ros.cpu_load) run beside the
 nodes for the whole run, as a game or a planner would on a real machine.
 DDS on loopback only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), a random ROS_DOMAIN_ID.
@@ -109,7 +113,8 @@ def rig(take: str, bodies: int, seconds: float) -> int:
         k += 1
 
 
-def run(n: int, take: str, seconds: float, env: dict) -> dict:
+def run(n: int, take: str, seconds: float, env: dict, config: Path,
+        skeleton_tf: bool = False) -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from fusion_poser_ros.msg import BodyPose
@@ -121,7 +126,8 @@ def run(n: int, take: str, seconds: float, env: dict) -> dict:
     nodes = [subprocess.Popen(
         [sys.executable, "-m", "fusion_poser_ros.ros.estimator_node", "--ros-args",
          "-r", f"__ns:=/{topics.body_name(str(b))}", "-p", f"body_id:={b}",
-         "-p", "load_calibration:=false",
+         "-p", "load_calibration:=false", "-p", f"config:={config}",
+         "-p", f"publish_skeleton_tf:={'true' if skeleton_tf else 'false'}",
          "-p", f"calibration_dir:={tmp / 'cal'}"], env=env, cwd=ROOT,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for b in range(1, n + 1)]
     ctx = rclpy.Context()
@@ -181,7 +187,7 @@ def run(n: int, take: str, seconds: float, env: dict) -> dict:
         rclpy.shutdown(context=ctx)
     from fusion_poser_ros.runtime.settings import load_estimator_settings
 
-    cfg = load_estimator_settings()
+    cfg = load_estimator_settings(config)
     lookahead = max(cfg.window_offsets) / cfg.rate_hz
     ages, rates = [], []
     for rows in got.values():
@@ -198,14 +204,24 @@ def run(n: int, take: str, seconds: float, env: dict) -> dict:
     age = np.concatenate(ages) if ages else np.zeros(0)
     p50 = [float(d.get("latency_p50_ms") or "nan") for d in diags.values()]
     p99 = [float(d.get("latency_p99_ms") or "nan") for d in diags.values()]
+    skipped = [int(d.get("poses_skipped_behind") or 0) for d in diags.values()]
     return {"bodies": n, "wall_s": wall,
             "processing_p50_ms": float(np.nanmax(p50)) if p50 else float("nan"),
             "processing_p99_ms": float(np.nanmax(p99)) if p99 else float("nan"),
             "age_minus_lookahead_p50_ms": float(np.percentile(age, 50)) if age.size else None,
             "age_minus_lookahead_p99_ms": float(np.percentile(age, 99)) if age.size else None,
             "poses_per_s_min": float(min(rates)) if rates else 0.0,
+            "poses_skipped_per_body": float(np.mean(skipped)) if skipped else 0.0,
             "cpu_per_body": float(np.mean(cpu) / wall), "rig_cpu": rig_cpu / wall,
             "bodies_reporting": len(diags)}
+
+
+def live_estimator_config() -> Path:
+    """The estimator settings ``fusion-poser live`` runs (config/live.yaml)."""
+    from fusion_poser_ros.config import read_yaml
+
+    live = ROOT / "config" / "live.yaml"
+    return (live.parent / str(read_yaml(live)["estimator_config"])).resolve()
 
 
 def main() -> int:
@@ -217,8 +233,12 @@ def main() -> int:
     ap.add_argument("--take", default=None, help="mocap file or take id (default: a Bandai walk)")
     ap.add_argument("--load", type=int, default=0, metavar="N",
                     help="N CPU-burning processes beside the nodes")
+    ap.add_argument("--config", type=Path, default=None,
+                    help="estimator YAML (default: config/live.yaml's estimator_config)")
+    ap.add_argument("--skeleton-tf", action="store_true", help="TF for every joint too")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
+    config = args.config or live_estimator_config()
     from fusion_poser_ros.paths import data_dir
 
     take = args.take or str(data_dir() / TAKE)
@@ -230,22 +250,24 @@ def main() -> int:
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")})
     print(f"# {platform.node()} {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPUs; {time.strftime('%Y-%m-%d %H:%M')}; six IMUs at 60 Hz + head "
-          f"tracker at 72 Hz per body, {args.seconds:g} s each; {args.load} CPU burner(s)")
+          f"tracker at 72 Hz per body, {args.seconds:g} s each; {args.load} CPU burner(s); "
+          f"{config.name}{', skeleton TF' if args.skeleton_tf else ''}")
     print("bodies | processing p50 / p99 ms | age - lookahead p50 / p99 ms | poses/s (min) | "
-          "CPU per body | rig CPU")
+          "skipped per body | CPU per body | rig CPU")
     from fusion_poser_ros.cpu_load import CpuLoad
 
     rows = []
     for n in args.bodies:
         with CpuLoad(args.load):
-            r = run(n, take, args.seconds, env)
+            r = run(n, take, args.seconds, env, config, args.skeleton_tf)
         r["load_processes"] = args.load
         rows.append(r)
         a50, a99 = r["age_minus_lookahead_p50_ms"], r["age_minus_lookahead_p99_ms"]
         print(f"{n:6d} | {r['processing_p50_ms']:6.2f} / {r['processing_p99_ms']:6.2f} | "
               f"{a50 if a50 is not None else float('nan'):7.1f} / "
               f"{a99 if a99 is not None else float('nan'):7.1f} | "
-              f"{r['poses_per_s_min']:5.1f} | {100 * r['cpu_per_body']:5.1f} % | "
+              f"{r['poses_per_s_min']:5.1f} | {r['poses_skipped_per_body']:5.0f} | "
+              f"{100 * r['cpu_per_body']:5.1f} % | "
               f"{100 * r['rig_cpu']:5.1f} %", flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))

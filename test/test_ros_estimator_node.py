@@ -326,3 +326,56 @@ def test_head_tracker_from_a_tf_chain(ros_env, tmp_path, data, chain):
     heads = np.array([[p.positions[4].x, p.positions[4].y, p.positions[4].z]
                       for p in listener.poses if p.state == 2])
     assert np.isfinite(heads).all() and 1.3 < np.median(heads[:, 2]) < 1.9
+
+
+def test_a_node_behind_skips_stale_poses(ros_env, tmp_path, data):
+    """Inputs taken only every 0.3 s wait up to 0.3 s in the node's queue, like a node
+    behind on a busy machine: with max_queue_delay_s 0.1 the frames completed by samples
+    that waited longer get no pose (counted in /diagnostics), the others are published;
+    with 0 every pose is published; one executor callback per message (poll period 0)
+    tracks as well."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from fusion_poser_ros.msg import BodyPose
+
+    runs = {"late": ("0.3", "0.1"), "late_kept": ("0.3", "0.0"), "callbacks": ("0.0", "0.1")}
+    procs = [start_estimator(ros_env, tmp_path, "-r", f"__ns:=/{ns}", "-p", f"body_id:={ns}",
+                             "-p", f"input_poll_period_s:={poll}",
+                             "-p", f"max_queue_delay_s:={delay}")
+             for ns, (poll, delay) in runs.items()]
+    listener = Listener("fp_test_behind")
+    got: dict[str, list] = {ns: [] for ns in runs}
+    diags: dict[str, dict] = {}
+
+    def on_diag(msg):
+        for s in msg.status:
+            if s.hardware_id in runs and ":" not in s.name[len("fusion_poser: body "):]:
+                diags[s.hardware_id] = {kv.key: kv.value for kv in s.values}
+
+    for ns in runs:
+        listener.node.create_subscription(
+            BodyPose, f"/{ns}/body/pose",
+            lambda m: got[m.body_id].append((m.state, m.state_reason)), 1000)
+    listener.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+    listener.spin()
+    try:
+        run_rig(ros_env, tmp_path, {"take": str(data / TAKE), "duration_s": 6.0,
+                                    "namespaces": [f"/{ns}" for ns in runs]}, "behind")
+        assert wait_for(lambda: all(int(diags.get(ns, {}).get("poses_published", 0)) > 0
+                                    for ns in runs), 5.0), diags
+        time.sleep(1.5)                 # one more diagnostics round after the last pose
+        outs = [stop(p) for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+        listener.close()
+    assert all(rc == 0 for rc, _ in outs), [o[-2000:] for _, o in outs]
+    # TRACKING only: every run ends DEGRADED then LOST when the rig stops.
+    tracked = {ns: sum(s == 2 for s, _ in got[ns]) for ns in runs}
+    skipped = {ns: int(diags[ns]["poses_skipped_behind"]) for ns in runs}
+    assert skipped["late_kept"] == 0, skipped
+    assert tracked["late_kept"] > 100 and tracked["callbacks"] > 100, tracked
+    # Most samples wait over 0.1 s of the 0.3 s between two polls: their poses are
+    # skipped; the fresh ones are published, tracking.
+    assert skipped["late"] > 40, skipped
+    assert 5 < tracked["late"] < tracked["late_kept"] - 40, tracked

@@ -75,7 +75,12 @@ PARAMETERS = (
                   "$ROS_HOME/fusion_poser_ros/calibrations, ROS_HOME default ~/.ros)"),
     ParameterSpec("load_calibration", True, "start from the user's saved calibration"),
     ParameterSpec("calibration_timeout_s", 10.0, "how long ~/calibrate waits for a result"),
-    ParameterSpec("tick_period_s", 0.02, "how often silent inputs are checked"),
+    ParameterSpec("input_poll_period_s", 0.005, "IMU and head pose topics are taken every "
+                  "this often, all queued samples at once in stamp order, by a thread of "
+                  "the node (0: one executor callback per message, which costs rclpy's "
+                  "wait-set rebuild per message, most of the node's CPU)"),
+    ParameterSpec("tick_period_s", 0.02, "how often silent inputs are checked (with "
+                  "input_poll_period_s 0; else at every poll)"),
     ParameterSpec("diagnostics_period_s", 1.0, "diagnostics and sensor_status period"),
 )
 
@@ -142,16 +147,29 @@ class EstimatorNode(Node):
         # defaults (two per endpoint) cost more CPU than the estimator. Keep one warning per
         # input, for a publisher whose QoS cannot match; none on our outputs.
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        self.poll_period = _nonnegative(p, "input_poll_period_s")
+        # Polled inputs live on a node of their own that no executor waits on, so no
+        # message costs a wait-set rebuild; the thread takes every queued one per period.
+        self._input_node: Node | None = None
+        self._polled: list = []                 # (subscription, handler)
+        sub_node: Node = self
+        if self.poll_period > 0:
+            self._input_node = Node(self.get_name() + "_inputs", context=self.context,
+                                    namespace=self.get_namespace(),
+                                    start_parameter_services=False)
+            sub_node = self._input_node
+
+        def subscribe(msg_type, topic: str, handler) -> None:
+            sub = sub_node.create_subscription(msg_type, topic, handler, inputs,
+                                               event_callbacks=self._input_events(topic),
+                                               callback_group=data)
+            self._polled.append((sub, handler))
+
         for site in skeleton.SENSOR_SITES:
-            topic = settings.sites[site].topic
-            self.create_subscription(Imu, topic, self._imu_callback(site), inputs,
-                                     event_callbacks=self._input_events(topic),
-                                     callback_group=data)
+            subscribe(Imu, settings.sites[site].topic, self._imu_callback(site))
         self.tf_source = None
         if source == "topic":
-            self.create_subscription(PoseStamped, settings.tracker.topic, self._on_head_pose,
-                                     inputs, callback_group=data,
-                                     event_callbacks=self._input_events(settings.tracker.topic))
+            subscribe(PoseStamped, settings.tracker.topic, self._on_head_pose)
         else:
             self.tf_source = (self.frame, str(p["head_tracker_frame"]))
             self._tf_edges: dict[str, tuple[str, np.ndarray, np.ndarray, float]] = {}
@@ -178,11 +196,18 @@ class EstimatorNode(Node):
                             callback_group=self.service_group)
         self.create_service(Trigger, "~/reset_heading", self._on_reset_heading,
                             callback_group=self.service_group)
-        self.create_timer(float(p["tick_period_s"]), self._on_tick, callback_group=data)
+        if self._input_node is None:
+            self.create_timer(float(p["tick_period_s"]), self._on_tick, callback_group=data)
         self.create_timer(float(p["diagnostics_period_s"]), self._on_diagnostics,
                           callback_group=data)
         if p["load_calibration"]:
             self._load_calibration()
+        self._stop_polling = threading.Event()
+        self._poller: threading.Thread | None = None
+        if self._input_node is not None:
+            self._poller = threading.Thread(target=self._poll_inputs, daemon=True,
+                                            name=f"{self.get_name()}_inputs")
+            self._poller.start()
         self.get_logger().info(
             f"body {self.body_id}: model {self.estimator.model_path.name}, "
             f"{len(skeleton.SENSOR_SITES)} IMUs, head tracker from "
@@ -203,6 +228,49 @@ class EstimatorNode(Node):
                 self.estimator.push_imu(site, stamp, q, acc)
                 self._publish_outputs(t0)
         return on_imu
+
+    def _poll_inputs(self) -> None:
+        while not self._stop_polling.wait(self.poll_period):
+            try:
+                batch = self._take_inputs()
+            except Exception:  # noqa: BLE001 - the context shut down (Ctrl-C): stop
+                return
+            for *_, handler, msg, info in batch:
+                try:
+                    handler(msg, info)
+                except Exception as e:  # noqa: BLE001 - one bad message must not stop input
+                    self._warn_once(f"input {type(e).__name__}",
+                                    f"an input message could not be handled: {e!r}")
+            # Here, not on a timer: only right after the queues were emptied is a silence
+            # real (between two polls the samples wait in them).
+            self._on_tick()
+
+    def _take_inputs(self) -> list:
+        """Every queued input message, in stamp order (a backlog is not handed over
+        round robin); raises when the subscriptions are gone."""
+        batch = []
+        for sub, handler in self._polled:
+            while True:
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                if taken is None:
+                    break
+                msg, info = taken
+                stamp = msg.header.stamp
+                batch.append((stamp.sec, stamp.nanosec, len(batch), handler, msg, info))
+        batch.sort(key=lambda row: row[:3])
+        return batch
+
+    def destroy_node(self) -> None:
+        # Also called on a node whose constructor failed part way (rclpy cleans it up).
+        stop, poller = getattr(self, "_stop_polling", None), getattr(self, "_poller", None)
+        if stop is not None:
+            stop.set()
+        if poller is not None and poller is not threading.current_thread():
+            poller.join(timeout=2.0)
+        if getattr(self, "_input_node", None) is not None:
+            self._input_node.destroy_node()
+        super().destroy_node()
 
     def _behind(self, info) -> bool:
         """Whether the message waited longer than ``max_queue_delay_s`` between the
