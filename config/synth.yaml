@@ -62,6 +62,8 @@ body_shapes:
   parts: [train]
   size_std: 0.06                 # stature, 6 % (about 4 % within a sex, 7 % across both)
   proportion_std: 0.05           # segment / stature ratios vary by 3-5 %
+  speed_min: 1.0                 # each extra body also played at a random speed in
+  speed_max: 1.0                 # [min, max], log-uniform (time warp; 1, 1: as recorded)
 
 profiles:
   clean: {}                      # no error of any kind

@@ -124,3 +124,33 @@ def test_balanced_sampling_weights():
     assert shares == pytest.approx([1 / 3] * 3)
     boosted = D.sampling_weights(ws, 0.0, 2.0)
     assert float(boosted[95]) == pytest.approx(2 * float(boosted[80]) * 15 / 5)
+
+
+def test_time_warp_scales_time_only(walk):
+    """Played twice as fast (clean sensors): each sample is the original's two samples on,
+    with the same orientation and four times the free acceleration (a = d2x/dt2, t / 2),
+    exactly so when the position splines' cutoff doubles too (the synthesis keeps it: a
+    real sensor's bandwidth does not follow the motion)."""
+    from dataclasses import replace
+
+    from fusion_poser_ros.synth.sensors import synthesize
+    from fusion_poser_ros.synth.settings import load_settings
+
+    settings = load_settings()
+    fast = B.time_warp(walk, 2.0)
+    assert fast.duration == pytest.approx(walk.duration / 2)
+    assert B.time_warp(walk, 1.0) is walk
+    a = synthesize(walk, settings, "clean")
+    twice = replace(settings.spline, cutoff_hz=2 * settings.spline.cutoff_hz)
+    b = synthesize(fast, replace(settings, spline=twice), "clean")
+    # Away from the ends, whose extrapolation spans fixed seconds (sensors._extend_ends).
+    n = min(len(b.times), (len(a.times) + 1) // 2)
+    inner = slice(15, n - 15)
+    np.testing.assert_allclose(np.abs((b.orientation[inner] * a.orientation[::2][inner])
+                                      .sum(-1)), 1.0, atol=1e-9)
+    np.testing.assert_allclose(b.free_acc[inner], 4.0 * a.free_acc[::2][inner],
+                               rtol=1e-6, atol=1e-6)
+    speeds = [B.sample_speed(np.random.default_rng(i), 0.8, 1.25) for i in range(500)]
+    assert 0.8 <= min(speeds) and max(speeds) <= 1.25
+    assert np.median(np.log(speeds)) == pytest.approx(np.log(0.8 * 1.25) / 2, abs=0.03)
+    assert B.sample_speed(np.random.default_rng(0), 1.0, 1.0) == 1.0

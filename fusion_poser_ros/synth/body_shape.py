@@ -71,6 +71,22 @@ def rest_posture_height(offsets: np.ndarray) -> float:
     return float(p[skeleton.JOINT_INDEX["Head"], 2] - p[ankles, 2].min())
 
 
+def sample_speed(rng: np.random.Generator, speed_min: float, speed_max: float) -> float:
+    """A playback speed, log-uniform in [speed_min, speed_max] (1.0 when they are equal,
+    drawing nothing, so that takes without a time warp keep their random streams)."""
+    if speed_min == speed_max:
+        return float(speed_min)
+    return float(np.exp(rng.uniform(np.log(speed_min), np.log(speed_max))))
+
+
+def time_warp(take: Take, speed: float) -> Take:
+    """The same motion played ``speed`` times as fast: every frame ``speed`` times sooner
+    (velocities scale by speed, accelerations by its square; poses and bodies unchanged)."""
+    if speed == 1.0:
+        return take
+    return replace(take, fps=take.fps * speed, meta=dict(take.meta, speed=round(speed, 4)))
+
+
 def reshape(take: Take, factors: dict[str, float]) -> tuple[Take, float]:
     """The take on a body with scaled bones, and the ratio of its rest height to the
     original's (standing heights scale by it).

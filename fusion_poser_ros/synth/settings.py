@@ -140,10 +140,18 @@ class BodyShapeSettings:
     parts: list[str] = field(default_factory=lambda: ["train"])
     size_std: float = 0.06          # log-normal std of overall size
     proportion_std: float = 0.05    # log-normal std of each bone group's factor
+    # Each extra body also moves at a random speed, log-uniform in [speed_min, speed_max]
+    # (a time warp: the same motion played faster or slower); 1, 1: as recorded.
+    speed_min: float = 1.0
+    speed_max: float = 1.0
 
     def check(self, where: str) -> None:
         if self.realisations < 0:
             raise config.ConfigError(f"{where}.realisations: must be >= 0")
+        if not 0.5 <= self.speed_min <= self.speed_max <= 2.0:
+            raise config.ConfigError(f"{where}.speed_min, speed_max: expected 0.5 <= "
+                                     f"speed_min <= speed_max <= 2, got {self.speed_min}, "
+                                     f"{self.speed_max}")
         if "test" in self.parts:
             raise config.ConfigError(f"{where}.parts: never the test part (it measures the "
                                      f"bodies as recorded)")

@@ -53,6 +53,10 @@ def fingerprint(settings_dict: dict, noise_profile: str, seed: int, joint_map: s
                        "seed": seed, "joint_map": joint_map}, sort_keys=True, default=str)
     if realisation > 0:     # how many there are does not change body r's shard
         shapes = {k: v for k, v in (shapes or {}).items() if k != "realisations"}
+        if shapes.get("speed_min", 1.0) == shapes.get("speed_max", 1.0) == 1.0:
+            # No time warp: the shards made before it existed are still these.
+            shapes.pop("speed_min", None)
+            shapes.pop("speed_max", None)
         blob += json.dumps({"body_shapes": shapes, "realisation": realisation,
                             "version": body_shape.VERSION}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
@@ -75,13 +79,16 @@ def make_shard(ref: MocapRef, config_path: Path | None, noise_profile: str, seed
     jmap = JointMap.from_yaml(joint_map_path) if joint_map_path else None
     take = load_take(ref, jmap)
     report = sanity.check(take)
-    stream_id, ratio, shape = take.take_id, 1.0, None
+    stream_id, ratio, shape, speed = take.take_id, 1.0, None, 1.0
     if realisation > 0:
         stream_id = f"{take.take_id}#shape{realisation}"
         bs = settings.body_shapes
         shape = body_shape.sample_factors(noise.rng_for(seed, stream_id + "#body"),
                                           bs.size_std, bs.proportion_std)
         take, ratio = body_shape.reshape(take, shape)
+        speed = body_shape.sample_speed(noise.rng_for(seed, stream_id + "#speed"),
+                                        bs.speed_min, bs.speed_max)
+        take = body_shape.time_warp(take, speed)
     streams = sensors.synthesize(take, settings, noise_profile,
                                  noise.rng_for(seed, stream_id))
     arrays, stream_meta = streams_shard(streams, settings)
@@ -91,7 +98,7 @@ def make_shard(ref: MocapRef, config_path: Path | None, noise_profile: str, seed
         "take_id": take.take_id, "source": take.source, "subject": take.subject,
         "path": ref.path, "source_fps": take.fps, "source_frames": take.num_frames,
         "retarget_error_mm": report.retarget_error_mm, "sanity_problems": report.problems,
-        "realisation": realisation, "height_ratio": ratio, "body_shape": shape,
+        "realisation": realisation, "height_ratio": ratio, "body_shape": shape, "speed": speed,
         **stream_meta,
     }
     return arrays, meta
