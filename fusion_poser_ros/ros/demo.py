@@ -341,6 +341,7 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
         health = est.estimator.sensors()
         calib = est.estimator.calibration
         settings = est.estimator.settings
+        est.stop_inputs()               # its input thread publishes no more
         if recorder is not None:
             recorder.close()            # takes what is queued, then finishes the bag
             published = _per_topic(sent, set(recorder.topics))

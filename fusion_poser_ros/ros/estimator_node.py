@@ -261,13 +261,18 @@ class EstimatorNode(Node):
         batch.sort(key=lambda row: row[:3])
         return batch
 
-    def destroy_node(self) -> None:
+    def stop_inputs(self) -> None:
+        """Stop taking input (polled mode): nothing is published after this returns but
+        what the executor's timers do (diagnostics), e.g. before a recording is closed."""
         # Also called on a node whose constructor failed part way (rclpy cleans it up).
         stop, poller = getattr(self, "_stop_polling", None), getattr(self, "_poller", None)
         if stop is not None:
             stop.set()
         if poller is not None and poller is not threading.current_thread():
             poller.join(timeout=2.0)
+
+    def destroy_node(self) -> None:
+        self.stop_inputs()
         if getattr(self, "_input_node", None) is not None:
             self._input_node.destroy_node()
         super().destroy_node()
