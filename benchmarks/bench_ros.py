@@ -16,7 +16,10 @@ every BodyPose. Printed per N:
   pose stamp - lookahead, i.e. processing + DDS both ways + the wait for the slowest sensor
   to pass the frame (up to one IMU period);
 - output rate per body (poses/s, 30 expected) and CPU per body (the node's process CPU
-  seconds per wall second, from /proc), and the rig's CPU.
+  seconds per wall second, from /proc), and the rig's CPU;
+- how late the rig itself published (p50, p99 ms after each sample's stamp): one Python
+  process publishing every body's sensors falls behind first, and its lateness is in
+  every pose's age.
 - poses skipped per body because the node was behind (``max_queue_delay_s``: a sample
   that waited too long in its queue completes its frame without a pose).
 --config: the nodes' estimator settings (default: what ``fusion-poser live`` runs,
@@ -32,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import resource
@@ -90,6 +94,7 @@ def rig(take: str, bodies: int, seconds: float) -> int:
     t0 = float(ev.stamps[0])
     base = node.get_clock().now().nanoseconds * 1e-9
     wall0 = time.monotonic()
+    late: list[float] = []         # s each sample went out after its stamp's time
     k = 0
     while True:
         for i in range(ev.num_events):
@@ -97,12 +102,16 @@ def rig(take: str, bodies: int, seconds: float) -> int:
             if t > seconds:
                 node.destroy_node()
                 rclpy.shutdown()
+                # The rig's own lateness is in every pose's age: printed for run().
+                print("LATE " + json.dumps([float(np.percentile(late, q)) * 1e3
+                                            for q in (50, 99)]), flush=True)
                 return 0
             delay = t - (time.monotonic() - wall0)
             if delay > 0:
                 time.sleep(delay)
             s = int(ev.sensor[i])
             stamp = base + t
+            late.append(time.monotonic() - wall0 - t)
             for row in pubs:
                 if s < TRACKER:
                     row[s].publish(cv.imu_message(stamp, topics.imu_frame(ev.sites[s]),
@@ -167,6 +176,10 @@ def run(n: int, take: str, seconds: float, env: dict, config: Path,
         wall0 = time.monotonic()
         reaped0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         rig_proc.wait(timeout=seconds + 60)
+        rig_late = [math.nan, math.nan]
+        for rest in rig_proc.stdout:
+            if rest.startswith("LATE "):
+                rig_late = json.loads(rest[5:])
         wall = time.monotonic() - wall0
         reaped = resource.getrusage(resource.RUSAGE_CHILDREN)      # only the rig, so far
         rig_cpu = (reaped.ru_utime + reaped.ru_stime - reaped0.ru_utime - reaped0.ru_stime)
@@ -213,6 +226,7 @@ def run(n: int, take: str, seconds: float, env: dict, config: Path,
             "poses_per_s_min": float(min(rates)) if rates else 0.0,
             "poses_skipped_per_body": float(np.mean(skipped)) if skipped else 0.0,
             "cpu_per_body": float(np.mean(cpu) / wall), "rig_cpu": rig_cpu / wall,
+            "rig_late_p50_ms": rig_late[0], "rig_late_p99_ms": rig_late[1],
             "bodies_reporting": len(diags)}
 
 
@@ -253,7 +267,7 @@ def main() -> int:
           f"tracker at 72 Hz per body, {args.seconds:g} s each; {args.load} CPU burner(s); "
           f"{config.name}{', skeleton TF' if args.skeleton_tf else ''}")
     print("bodies | processing p50 / p99 ms | age - lookahead p50 / p99 ms | poses/s (min) | "
-          "skipped per body | CPU per body | rig CPU")
+          "skipped per body | CPU per body | rig CPU | rig late p50 / p99 ms")
     from fusion_poser_ros.cpu_load import CpuLoad
 
     rows = []
@@ -268,7 +282,8 @@ def main() -> int:
               f"{a99 if a99 is not None else float('nan'):7.1f} | "
               f"{r['poses_per_s_min']:5.1f} | {r['poses_skipped_per_body']:5.0f} | "
               f"{100 * r['cpu_per_body']:5.1f} % | "
-              f"{100 * r['rig_cpu']:5.1f} %", flush=True)
+              f"{100 * r['rig_cpu']:5.1f} % | {r['rig_late_p50_ms']:6.1f} / "
+              f"{r['rig_late_p99_ms']:6.1f}", flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
     return 0
