@@ -203,7 +203,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
           f"(+ {doc['lookahead_ms']:.0f} ms lookahead){doc_load}")
     age = doc["pose_age_on_arrival_ms"]
     states = ", ".join(f"{v} {k}" for k, v in sorted(doc["states"].items()))
-    print(f"pose age on arrival p50 {age['p50']:.0f} ms, p99 {age['p99']:.0f} ms; "
+    print(f"pose age on arrival p50 {age['p50']:.0f} ms, p99 {age['p99']:.0f} ms (with the "
+          f"take's end {doc['pose_age_with_the_end_ms']['p99']:.0f} ms); "
           f"poses: {states}")
     print(f"wrote {out / 'report.md'}, {out / 'skeletons.png'}"
           + (f", {doc['bag']}" if doc["bag"] else ""))

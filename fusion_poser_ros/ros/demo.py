@@ -48,6 +48,8 @@ from ..synth.sensors import linear_at, slerp_at
 from . import conversions as cv
 from . import topics
 
+END_S = 0.5     # s of input at the end of the take left out of the pose age (run's comment)
+
 
 @dataclass
 class Received:
@@ -378,7 +380,13 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
                    [ref[k][2] for k in keys], [ref[k][3] for k in keys],
                    [ref[k][4] for k in keys], base, standing)
     # Age of a pose on arrival: lookahead + processing + DDS, from the pose's own stamp.
-    age_ms = (np.array(g.receive) - np.array(g.stamp)) * 1e3 if g.stamp else np.zeros(0)
+    # Without the last half second of input: those frames wait for the silence timeouts
+    # once the take ends (100-160 ms more), which a live rig never does (bench_ros leaves
+    # the end out too); every pose's age is reported besides.
+    stamps = np.array(g.stamp, dtype=np.float64)
+    age_all = (np.array(g.receive) - stamps) * 1e3 if g.stamp else np.zeros(0)
+    age_ms = age_all[stamps <= base + float(events.stamps[-1]) - END_S] if g.stamp \
+        else age_all
     states = {State(s).name.lower(): int(np.sum(np.array(g.state) == s)) for s in set(g.state)}
     doc = {
         "take": events.take_id, "noise": noise, "seed": seed, "wall_s": wall,
@@ -386,6 +394,7 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
         "live": live, "offline_same_samples": off,
         "processing_ms": _percentiles(node_lat),
         "pose_age_on_arrival_ms": _percentiles(age_ms),
+        "pose_age_with_the_end_ms": _percentiles(age_all),
         "lookahead_ms": float(settings.window_offsets[-1] * 1e3 / settings.rate_hz),
         "calibration": None if calib is None else {
             "ok": calib.ok, "quality": calib.quality, "phi_deg": calib.phi_deg,
@@ -469,7 +478,10 @@ def _write_report(doc: dict, path: Path) -> None:
     lines += ["", f"Latency: processing from a sample's arrival to the published pose p50 "
               f"{p['p50']:.2f} ms, p99 {p['p99']:.2f} ms; a pose arrives {a['p50']:.0f} ms "
               f"(p50) / {a['p99']:.0f} ms (p99) after the moment it shows, of which "
-              f"{doc['lookahead_ms']:.0f} ms is the window's lookahead.", ""]
+              f"{doc['lookahead_ms']:.0f} ms is the window's lookahead (the last "
+              f"{END_S:g} s of input left out: at the end of a take the last frames wait "
+              f"for the silence timeouts; with them p99 "
+              f"{doc['pose_age_with_the_end_ms']['p99']:.0f} ms).", ""]
     c = doc["calibration"]
     if c:
         lines.append(f"Calibration: {'ok' if c['ok'] else 'failed'}, quality {c['quality']:.2f}, "
