@@ -83,6 +83,14 @@ def stop(proc):
     return proc.returncode, out
 
 
+def kill_all(procs, listener) -> None:
+    """Whatever a test left running (it failed before stopping its nodes), and its listener."""
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+    listener.close()
+
+
 def states(poses):
     return [(p.state, p.state_reason) for p in poses]
 
@@ -293,10 +301,7 @@ def test_two_bodies_side_by_side_in_namespaces(ros_env, tmp_path, data):
             {k: len(v) for k, v in got.items()}
         outs = [stop(p) for p in procs]
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-        listener.close()
+        kill_all(procs, listener)
     assert all(rc == 0 for rc, _ in outs), [o[-2000:] for _, o in outs]
     assert set(got["a"]) == {"p1"} and set(got["b"]) == {"p2"}
     assert {"body_a/body_root", "body_b/body_root"} <= roots
@@ -365,10 +370,7 @@ def test_a_node_behind_skips_stale_poses(ros_env, tmp_path, data):
         time.sleep(1.5)                 # one more diagnostics round after the last pose
         outs = [stop(p) for p in procs]
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-        listener.close()
+        kill_all(procs, listener)
     assert all(rc == 0 for rc, _ in outs), [o[-2000:] for _, o in outs]
     # TRACKING only: every run ends DEGRADED then LOST when the rig stops.
     tracked = {ns: sum(s == 2 for s, _ in got[ns]) for ns in runs}
