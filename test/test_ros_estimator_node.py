@@ -381,3 +381,21 @@ def test_a_node_behind_skips_stale_poses(ros_env, tmp_path, data):
     # skipped; the fresh ones are published, tracking.
     assert skipped["late"] > 40, skipped
     assert 5 < tracked["late"] < tracked["late_kept"] - 40, tracked
+
+
+def test_inputs_node_has_a_name_of_its_own(ros_env, tmp_path):
+    """Started as launch starts it (-r __node:=<name>), the node that takes the inputs is
+    <name>_inputs, not a second <name>."""
+    proc = start_estimator(ros_env, tmp_path, "-r", "__node:=est_launch", "-r", "__ns:=/n1")
+    listener = Listener("fp_test_names")
+    listener.spin()
+    try:
+        want = {("est_launch", "/n1"), ("est_launch_inputs", "/n1")}
+        assert wait_for(lambda: want <= set(listener.node.get_node_names_and_namespaces()),
+                        30.0), listener.node.get_node_names_and_namespaces()
+        names = [n for n, ns in listener.node.get_node_names_and_namespaces() if ns == "/n1"]
+        assert sorted(names) == ["est_launch", "est_launch_inputs"], names
+        rc, out = stop(proc)
+    finally:
+        kill_all([proc], listener)
+    assert rc == 0, out[-2000:]

@@ -41,7 +41,10 @@ def start_live(env, cfg, tmp_path):
                             stderr=subprocess.STDOUT, text=True)
 
 
-def test_live_rig_tracks_from_a_serial_board(env, tmp_path, data):
+@pytest.mark.parametrize("head_topic", ["head_tracker/pose", "vive/hmd"])
+def test_live_rig_tracks_from_a_serial_board(env, tmp_path, data, head_topic):
+    """Also with the head pose on another topic than the estimator YAML's: live remaps
+    it, and the remap reaches the node that takes the estimator's inputs."""
     import rclpy
     from fusion_poser_ros.msg import BodyPose
     from geometry_msgs.msg import PoseStamped
@@ -56,7 +59,8 @@ def test_live_rig_tracks_from_a_serial_board(env, tmp_path, data):
     ev = live_events(resolve_take(str(data / TAKE)), load_settings())
     master, slave = os.openpty()
     port = os.ttyname(slave)
-    proc = start_live(env, live_yaml(tmp_path, port), tmp_path)
+    proc = start_live(env, live_yaml(tmp_path, port, head_tracker={
+        "source": "topic", "topic": head_topic}), tmp_path)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node("fp_test_live", context=ctx)
@@ -64,7 +68,7 @@ def test_live_rig_tracks_from_a_serial_board(env, tmp_path, data):
     ex.add_node(node)
     poses = []
     node.create_subscription(BodyPose, "/body/pose", poses.append, 1000)
-    head = node.create_publisher(PoseStamped, "/head_tracker/pose", 10)
+    head = node.create_publisher(PoseStamped, "/" + head_topic, 10)
     try:
         deadline = time.monotonic() + 30
         while head.get_subscription_count() < 1 and time.monotonic() < deadline:

@@ -96,6 +96,7 @@ def default_calibration_dir() -> Path:
 
 class EstimatorNode(Node):
     def __init__(self, **kwargs):
+        cli_args = list(kwargs.get("cli_args") or [])   # its remaps reach the inputs node
         super().__init__(kwargs.pop("node_name", "estimator"), **kwargs)
         p = declare_checked(self, PARAMETERS)
         self.body_id = str(p["body_id"])
@@ -154,9 +155,13 @@ class EstimatorNode(Node):
         self._polled: list = []                 # (subscription, handler)
         sub_node: Node = self
         if self.poll_period > 0:
-            self._input_node = Node(self.get_name() + "_inputs", context=self.context,
-                                    namespace=self.get_namespace(),
-                                    start_parameter_services=False)
+            # A name of its own even when the process is started with -r __node:=<name>
+            # (as launch does): a node's own arguments take precedence over the process's.
+            name = self.get_name() + "_inputs"
+            self._input_node = Node(
+                name, context=self.context, namespace=self.get_namespace(),
+                cli_args=cli_args + ["--ros-args", "-r", f"__node:={name}"],
+                start_parameter_services=False)
             sub_node = self._input_node
 
         def subscribe(msg_type, topic: str, handler) -> None:
