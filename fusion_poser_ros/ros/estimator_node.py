@@ -10,6 +10,11 @@ the shipped URDF), ``markers`` (visualization_msgs/MarkerArray), ``sensor_status
 Services ``~/calibrate`` and ``~/reset_heading`` (std_srvs/Trigger). A successful
 calibration is saved per user (``calibration_dir``/``user``.json) and reloaded on restart.
 
+Inputs (``input_poll_period_s`` > 0, the default) are taken by a thread of the node from a
+second node, ``<name>_inputs``, that no executor waits on: every queued sample at once, in
+stamp order. A sample that waited over ``max_queue_delay_s`` completes its frame without
+a pose (a busy machine: the node catches up instead of publishing stale poses).
+
 Parameters (all declared; an unknown one is refused at start with its name): see
 ``PARAMETERS``.
 """
@@ -165,6 +170,8 @@ class EstimatorNode(Node):
             sub_node = self._input_node
 
         def subscribe(msg_type, topic: str, handler) -> None:
+            # Polled, the QoS warning handler is never run (no executor waits on the
+            # inputs node); a best-effort volatile reader matches any sensor publisher.
             sub = sub_node.create_subscription(msg_type, topic, handler, inputs,
                                                event_callbacks=self._input_events(topic),
                                                callback_group=data)
@@ -238,7 +245,9 @@ class EstimatorNode(Node):
         while not self._stop_polling.wait(self.poll_period):
             try:
                 batch = self._take_inputs()
-            except Exception:  # noqa: BLE001 - the context shut down (Ctrl-C): stop
+            except Exception as e:  # noqa: BLE001 - the context shut down (Ctrl-C): stop
+                if self.context.ok():
+                    self.get_logger().error(f"input thread stopped: {e!r}")
                 return
             for *_, handler, msg, info in batch:
                 try:
