@@ -232,10 +232,9 @@ def run(n: int, take: str, seconds: float, env: dict, config: Path,
 
 def live_estimator_config() -> Path:
     """The estimator settings ``fusion-poser live`` runs (config/live.yaml)."""
-    from fusion_poser_ros.config import read_yaml
+    from fusion_poser_ros.drivers.settings import load_live_settings
 
-    live = ROOT / "config" / "live.yaml"
-    return (live.parent / str(read_yaml(live)["estimator_config"])).resolve()
+    return load_live_settings(None).estimator_path().resolve()
 
 
 def main() -> int:

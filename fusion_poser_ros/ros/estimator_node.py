@@ -112,11 +112,9 @@ class EstimatorNode(Node):
         self.prefix = topics.body_prefix(self.body_id)
         self.skeleton_tf = bool(p["publish_skeleton_tf"])
         self.with_markers = bool(p["publish_markers"])
-        self.markers_period = _period(p, "markers_rate_hz")
-        self.skeleton_tf_period = _period(p, "skeleton_tf_rate_hz")
+        self.markers_due = _RateLimit(_period(p, "markers_rate_hz"))
+        self.skeleton_tf_due = _RateLimit(_period(p, "skeleton_tf_rate_hz"))
         self.max_queue_delay_ns = _nonnegative(p, "max_queue_delay_s") * 1e9
-        self._last_markers = -math.inf          # stamp of the last markers / joint TF sent
-        self._last_skeleton_tf = -math.inf
         self.calibration_timeout = float(p["calibration_timeout_s"])
         source = str(p["head_tracker_source"])
         if source not in ("topic", "tf"):
@@ -233,13 +231,18 @@ class EstimatorNode(Node):
             t0 = time.perf_counter()
             stamp, q, acc = cv.from_imu(msg)
             self.frame_ids[site] = msg.header.frame_id
-            self.last_receive = t0
-            with self.lock:
-                self.estimator.skip_poses = self._behind(info)
-                self.clock_map.observe(self._now(), stamp)
-                self.estimator.push_imu(site, stamp, q, acc)
-                self._publish_outputs(t0)
+            self._push(t0, info, stamp,
+                       lambda: self.estimator.push_imu(site, stamp, q, acc))
         return on_imu
+
+    def _push(self, t0: float, info, stamp: float, push) -> None:
+        """One input sample into the estimator (``push``) and what it completes out."""
+        self.last_receive = t0
+        with self.lock:
+            self.estimator.skip_poses = self._behind(info)
+            self.clock_map.observe(self._now(), stamp)
+            push()
+            self._publish_outputs(t0)
 
     def _poll_inputs(self) -> None:
         while not self._stop_polling.wait(self.poll_period):
@@ -311,12 +314,7 @@ class EstimatorNode(Node):
             self._warn_once("frame", f"head pose in frame {msg.header.frame_id!r}, expected "
                             f"{self.frame!r}: rejected (counted in diagnostics)")
             return
-        self.last_receive = t0
-        with self.lock:
-            self.estimator.skip_poses = self._behind(info)
-            self.clock_map.observe(self._now(), stamp)
-            self.estimator.push_tracker(stamp, p, q)
-            self._publish_outputs(t0)
+        self._push(t0, info, stamp, lambda: self.estimator.push_tracker(stamp, p, q))
 
     def _on_tf(self, msg: TFMessage, info) -> None:
         """Head tracker from /tf: compose the newest transforms from the tracking frame down
@@ -336,12 +334,7 @@ class EstimatorNode(Node):
             return
         stamp, p, q = chain
         self.frame_ids["head_tracker"] = root
-        self.last_receive = t0
-        with self.lock:
-            self.estimator.skip_poses = self._behind(info)
-            self.clock_map.observe(self._now(), stamp)
-            self.estimator.push_tracker(stamp, p, q)
-            self._publish_outputs(t0)
+        self._push(t0, info, stamp, lambda: self.estimator.push_tracker(stamp, p, q))
 
     def _tf_chain(self, root: str, target: str):
         from .. import rotations as rot
@@ -420,26 +413,17 @@ class EstimatorNode(Node):
         hips = skeleton.JOINT_INDEX["Hips"]
         tfs = [cv.transform(stamp, self.frame, self.prefix + "body_root",
                             out.positions[hips], out.orientations[hips])]
-        if self.skeleton_tf and self._due(stamp, "_last_skeleton_tf", self.skeleton_tf_period):
+        if self.skeleton_tf and self.skeleton_tf_due(stamp):
             tfs.append(cv.transform(stamp, self.prefix + "body_root", self.prefix + "Hips",
                                     np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])))
             for parent, child, tr, q in body_model.skeleton_transforms(out.positions,
                                                                        out.orientations):
                 tfs.append(cv.transform(stamp, self.prefix + parent, self.prefix + child, tr, q))
         self.pub_tf.publish(TFMessage(transforms=tfs))
-        if (self.with_markers and self._due(stamp, "_last_markers", self.markers_period)
+        if (self.with_markers and self.markers_due(stamp)
                 and self.pub_markers.get_subscription_count()):
             self.pub_markers.publish(markers.skeleton_markers(
                 stamp, self.frame, out.positions, self.body_id, int(out.state)))
-
-    def _due(self, stamp: float, last: str, period: float) -> bool:
-        """Whether an output limited to one per ``period`` (stamps) is due at ``stamp``
-        (and if so, mark it sent). A stamp going back (a new timeline) is due at once."""
-        previous = getattr(self, last)
-        if period > 0 and previous <= stamp < previous + period - 1e-6:
-            return False
-        setattr(self, last, stamp)
-        return True
 
     def _publish_joint_state(self, out: PoseEstimate) -> None:
         names, angles = body_model.joint_state(out.orientations)
@@ -595,6 +579,22 @@ class EstimatorNode(Node):
         if key not in self._warned:
             self._warned.add(key)
             self.get_logger().warning(text)
+
+
+class _RateLimit:
+    """An output at most once per ``period`` s of stamps (0: every time)."""
+
+    def __init__(self, period: float):
+        self.period = period
+        self.last = -math.inf
+
+    def __call__(self, stamp: float) -> bool:
+        """Whether it is due at ``stamp`` (then counted as sent). A stamp going back (a new
+        timeline) is due at once."""
+        if self.period > 0 and self.last <= stamp < self.last + self.period - 1e-6:
+            return False
+        self.last = stamp
+        return True
 
 
 def _nonnegative(p: dict, name: str) -> float:
