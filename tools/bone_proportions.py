@@ -19,8 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from fusion_poser_ros.skeleton import JOINT_INDEX, PARENTS  # noqa: E402
+from fusion_poser_ros.skeleton import JOINT_INDEX, PARENTS
 
 COLUMNS: tuple[tuple[str, str, str], ...] = (   # label, joint, other end (its parent if "")
     ("hips-spine", "Spine", ""), ("spine-chest", "Spine1", ""), ("chest-neck", "Neck", ""),

@@ -22,8 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from fusion_poser_ros.evaluation.metrics import source_group  # noqa: E402
+from fusion_poser_ros.evaluation.metrics import source_group
 
 # First match wins: a take that lies down and reaches counts as lying down.
 CLASSES: tuple[tuple[str, str], ...] = (
