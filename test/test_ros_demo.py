@@ -56,3 +56,31 @@ def test_demo_records_reports_and_the_bag_evaluates_the_same(tmp_path, data, mon
     # backlog leaves the 72 Hz tracker behind the IMUs (DEGRADED, dead-reckoned), comes
     # out as for the same samples offline, whatever this machine's load did live.
     assert abs(ev["root_cm"] - off["root_cm"]) < 0.2 * off["root_cm"] + 1.0
+
+
+def test_the_player_process_refuses_other_samples(tmp_path, data, monkeypatch):
+    """The demo's player runs in a process of its own and synthesizes the take again: it
+    must play exactly the samples the demo evaluates against, or refuse to start."""
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(1 + secrets.randbelow(200)))
+    monkeypatch.setenv("ROS_LOG_DIR", str(tmp_path / "log"))
+    import pytest
+
+    from fusion_poser_ros.mocap.sources import resolve_take
+    from fusion_poser_ros.ros.player_process import PlayerProcess, events_digest
+    from fusion_poser_ros.synth.playback import live_events
+    from fusion_poser_ros.synth.settings import load_settings
+
+    take = str(data / TAKE)
+    mine = live_events(resolve_take(take), load_settings(), "realistic", 0)
+    other = live_events(resolve_take(take), load_settings(), "realistic", 1)
+    assert events_digest(mine) != events_digest(other)
+    with pytest.raises(RuntimeError, match="other samples"):
+        PlayerProcess(take, "realistic", 0, events_digest(other))
+    player = PlayerProcess(take, "realistic", 0, events_digest(mine))
+    try:
+        assert {"/imu/head/data", "/imu/left_leg/data", "/head_tracker/pose"} <= set(player.topics)
+        assert not player.started.is_set()      # nothing plays before "go"
+    finally:
+        player.close()
+    assert player.done.is_set() and player.failed is None

@@ -1,16 +1,19 @@
 """`make demo`: the held-out demo take as live sensors, estimated over DDS, recorded, reported.
 
-Three nodes in one process on one executor (rclpy manual composition; launch is not
-installable in the venv): the mocap player, the estimator and a monitor that keeps the
-estimator's poses with their receive times. The MCAP bag of every topic is written by a
-``BagRecorder`` on a node of its own that no executor spins: a thread takes the queued
-messages every 50 ms (``poll_period_s``). Composed into this executor, its 14
-subscriptions, their event handlers and a Python callback per message took the
-executor's time, the estimator's inputs queued up, and queued inputs are judged stale
-(the 72 Hz tracker falls behind the 60 Hz IMUs in stamp time while every subscription
-gives one message per wait): DEGRADED poses, a dead-reckoned root. The take starts once
-the recorder has matched every recorded publisher, and the report compares the bag's
-messages per topic with what the nodes published. When the
+The mocap player runs in a process of its own (``player_process``: it publishes 430
+messages a second, and sharing the GIL with it made the estimator's poses wait); the
+estimator and a monitor that keeps the estimator's poses with their receive times share
+this one, on one executor (rclpy manual composition; launch is not installable in the
+venv). The MCAP bag of every topic is written by a ``BagRecorder`` on a node of its own
+that no executor spins: a thread takes the queued messages every 50 ms
+(``poll_period_s``). Composed into this executor, its 14 subscriptions, their event
+handlers and a Python callback per message took the executor's time, the estimator's
+inputs queued up, and queued inputs are judged stale (the 72 Hz tracker falls behind the
+60 Hz IMUs in stamp time while every subscription gives one message per wait): DEGRADED
+poses, a dead-reckoned root. The take starts once the recorder has matched every
+recorded publisher (the player's by discovery; then each of the player's publishers
+waits for every subscriber of this process), and the report compares the bag's messages
+per topic with what the nodes of both processes published. When the
 take has played, ``report.md`` beside the bag gives the live MPJPE, root error and latency
 against the ground truth, next to the same samples pushed through an ``Estimator`` offline
 (no DDS): any difference is what the live path adds.
@@ -22,7 +25,6 @@ import contextlib
 import json
 import math
 import os
-import threading
 import time
 from collections import Counter
 from collections.abc import Iterator
@@ -232,6 +234,18 @@ def _wait_for_recorder(recorder, publishing: list, nodes: list, timeout_s: float
         time.sleep(0.02)
 
 
+def _wait_for_discovery(recorder, topics: list[str], timeout_s: float) -> list[str]:
+    """Wait until the recorder subscribes to each of ``topics`` it records (another
+    process's publishers: it finds them by discovery); those still waiting."""
+    wanted = set(topics) & set(recorder.topics)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        short = sorted(wanted & set(recorder.waiting_for))
+        if not short or time.monotonic() > deadline or not recorder.alive():
+            return short
+        time.sleep(0.02)
+
+
 def _bag_counts(path: Path) -> dict[str, int]:
     """Messages per topic in the finished bag, as a reader sees them."""
     from .bags.bagfile import open_reader
@@ -279,7 +293,7 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
     from ..synth.playback import live_events
     from ..synth.settings import load_settings
     from .estimator_node import EstimatorNode
-    from .mocap_player_node import MocapPlayerNode
+    from .player_process import PlayerProcess, events_digest
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -312,31 +326,37 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
             Parameter("load_calibration", value=False),
             Parameter("publish_skeleton_tf", value=True)])
         monitor = Monitor()
-        gate = threading.Event()
-        player = MocapPlayerNode(events=events, gate=gate, parameter_overrides=[
-            Parameter("wait_for_subscribers", value=2 if bag else 1)])
         extra = _output_nodes(teleop, vmc)
         executor = SingleThreadedExecutor()
-        for n in (est, monitor, player, *extra):
+        for n in (est, monitor, *extra):
             executor.add_node(n)
+        # The player runs in a process of its own (player_process: no shared GIL).
+        player = stack.enter_context(contextlib.closing(
+            PlayerProcess(take, noise, seed, events_digest(events))))
         if recorder is not None:
-            short = _wait_for_recorder(recorder, [est, player, *extra],
-                                       [est, monitor, player, *extra], 30.0)
+            short = _wait_for_discovery(recorder, player.topics, 30.0)
+            short += _wait_for_recorder(recorder, [est, *extra], [est, monitor, *extra], 30.0)
             if short:
                 print(f"bag: the recorder has not matched {', '.join(short)} within 30 s",
                       flush=True)
-        gate.set()
+        listeners = Counter(sub.topic_name for n in (*est.subscribing_nodes, monitor,
+                                                     *extra, *([rec_node] if rec_node else []))
+                            for sub in n.subscriptions)
+        player.go({t: listeners[t] for t in player.topics if listeners[t]})
         t_wall = time.monotonic()
         deadline = t_wall + timeout_s
         lookahead = est.estimator.lookahead_s + 0.5
         done_at = None
         while time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
+            player.poll()
             if player.done.is_set() and done_at is None:
                 done_at = time.monotonic()
             if done_at is not None and time.monotonic() - done_at > lookahead:
                 break
         wall = time.monotonic() - t_wall
+        if player.failed:
+            print(f"player: {player.failed}", flush=True)
         base = player.start_stamp - float(events.truth_times[0]) if player.started.is_set() \
             else math.nan
         node_lat = np.array(est.latencies)
@@ -346,10 +366,12 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
         est.stop_inputs()               # its input thread publishes no more
         if recorder is not None:
             recorder.close()            # takes what is queued, then finishes the bag
-            published = _per_topic(sent, set(recorder.topics))
+            published = dict(Counter(_per_topic(sent, set(recorder.topics)))
+                             + Counter({t: n for t, n in player.published.items()
+                                        if t in set(recorder.topics)}))
         outputs = {"teleop_targets_published": sum(getattr(n, "published", 0) for n in extra),
                    "vmc_sent": sum(n.sender.sent for n in extra if hasattr(n, "sender"))}
-        for n in (player, est, monitor, *extra):
+        for n in (est, monitor, *extra):
             executor.remove_node(n)
             n.destroy_node()
         executor.shutdown()

@@ -278,6 +278,11 @@ class EstimatorNode(Node):
         batch.sort(key=lambda row: row[:3])
         return batch
 
+    @property
+    def subscribing_nodes(self) -> list[Node]:
+        """The nodes holding this estimator's subscriptions (itself and its inputs node)."""
+        return [self] + ([self._input_node] if self._input_node is not None else [])
+
     def stop_inputs(self) -> None:
         """Stop taking input (polled mode): nothing is published after this returns but
         what the executor's timers do (diagnostics), e.g. before a recording is closed."""
