@@ -1,12 +1,13 @@
 """Live speed of the estimator node over DDS: latency per pose, CPU per body, bodies per machine.
 
     .venv/bin/python benchmarks/bench_ros.py [--bodies 1 2 4] [--seconds 12] [--take ID|FILE]
-                                              [--load N] [--config YAML] [--skeleton-tf]
+        [--load N] [--config YAML] [--skeleton-tf] [--per-process K ...] [--rigs R]
 
-For each count N: N estimator nodes, each a real process in its own namespace
-(/body_<i>/..., body id i), and one rig process publishing a real take's virtual sensors to
-every namespace in real time: six sensor_msgs/Imu at 60 Hz and the head pose at 72 Hz per
-body (synth.playback.live_events, realistic noise). A listener in this process receives
+For each count N: N estimator nodes, each in its own namespace (/body_<i>/..., body id
+i), in processes of --per-process K bodies each (``estimator_node --bodies``; K 1: a
+process per body), and one rig process (or --rigs R) publishing a real take's virtual
+sensors to every namespace in real time: six sensor_msgs/Imu at 60 Hz and the head pose
+at 72 Hz per body (synth.playback.live_events, realistic noise). A listener in this process receives
 every BodyPose. Printed per N:
 - processing latency (p50, p99 ms): from the arrival of the sample that completes a model
   frame in the node's callback to the pose and TF being published (the node measures it;
@@ -38,7 +39,6 @@ import json
 import math
 import os
 import platform
-import resource
 import secrets
 import signal
 import subprocess
@@ -59,8 +59,8 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def rig(take: str, bodies: int, seconds: float) -> int:
-    """The rig process: every body's sensors, in real time, for ``seconds``."""
+def rig(take: str, bodies: list[str], seconds: float) -> int:
+    """A rig process: the sensors of ``bodies`` (ids), in real time, for ``seconds``."""
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from rclpy.qos import qos_profile_sensor_data
@@ -76,8 +76,8 @@ def rig(take: str, bodies: int, seconds: float) -> int:
     rclpy.init()
     node = rclpy.create_node("fp_bench_rig")
     pubs = []
-    for b in range(1, bodies + 1):
-        ns = "/" + topics.body_prefix(str(b))
+    for b in bodies:
+        ns = "/" + topics.body_prefix(b)
         row = [node.create_publisher(Imu, ns + topics.imu_topic(s), qos_profile_sensor_data)
                for s in ev.sites]
         row.append(node.create_publisher(PoseStamped, ns + topics.HEAD_TRACKER_POSE,
@@ -90,6 +90,7 @@ def rig(take: str, bodies: int, seconds: float) -> int:
             return 1
         time.sleep(0.01)
     print("READY", flush=True)
+    cpu0 = time.process_time()
     period = ev.duration_s + 1.0 / ev.imu_rate_hz
     t0 = float(ev.stamps[0])
     base = node.get_clock().now().nanoseconds * 1e-9
@@ -102,9 +103,11 @@ def rig(take: str, bodies: int, seconds: float) -> int:
             if t > seconds:
                 node.destroy_node()
                 rclpy.shutdown()
-                # The rig's own lateness is in every pose's age: printed for run().
+                # The rig's own lateness is in every pose's age, and its CPU seconds
+                # since READY (not its start-up): printed for run().
                 print("LATE " + json.dumps([float(np.percentile(late, q)) * 1e3
-                                            for q in (50, 99)]), flush=True)
+                                            for q in (50, 99)]
+                                           + [time.process_time() - cpu0]), flush=True)
                 return 0
             delay = t - (time.monotonic() - wall0)
             if delay > 0:
@@ -122,8 +125,14 @@ def rig(take: str, bodies: int, seconds: float) -> int:
         k += 1
 
 
+def groups(n: int, size: int) -> list[list[str]]:
+    """Body ids 1..n in consecutive groups of ``size`` (the last may be smaller)."""
+    ids = [str(b) for b in range(1, n + 1)]
+    return [ids[i:i + size] for i in range(0, n, size)]
+
+
 def run(n: int, take: str, seconds: float, env: dict, config: Path,
-        skeleton_tf: bool = False) -> dict:
+        skeleton_tf: bool = False, per_process: int = 1, rigs: int = 1) -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from fusion_poser_ros.msg import BodyPose
@@ -132,13 +141,15 @@ def run(n: int, take: str, seconds: float, env: dict, config: Path,
     from fusion_poser_ros.ros import topics
 
     tmp = Path(env["ROS_LOG_DIR"])
+    # One process per group of bodies (estimator_node --bodies: one participant for all).
     nodes = [subprocess.Popen(
-        [sys.executable, "-m", "fusion_poser_ros.ros.estimator_node", "--ros-args",
-         "-r", f"__ns:=/{topics.body_name(str(b))}", "-p", f"body_id:={b}",
+        [sys.executable, "-m", "fusion_poser_ros.ros.estimator_node",
+         "--bodies", ",".join(ids), "--ros-args",
          "-p", "load_calibration:=false", "-p", f"config:={config}",
          "-p", f"publish_skeleton_tf:={'true' if skeleton_tf else 'false'}",
          "-p", f"calibration_dir:={tmp / 'cal'}"], env=env, cwd=ROOT,
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for b in range(1, n + 1)]
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        for ids in groups(n, per_process)]
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node("fp_bench_listener", context=ctx)
@@ -165,24 +176,31 @@ def run(n: int, take: str, seconds: float, env: dict, config: Path,
     spinner = threading.Thread(target=lambda: [ex.spin_once(timeout_sec=0.05)
                                                for _ in iter(stop.is_set, True)], daemon=True)
     spinner.start()
-    rig_proc = subprocess.Popen([sys.executable, __file__, "--rig", take, str(n), str(seconds)],
-                                env=env, cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    # The rig: one process, or ``rigs`` processes with a share of the bodies each (a real
+    # rig's drivers are processes of their own).
+    rig_procs = [subprocess.Popen([sys.executable, __file__, "--rig", take, ",".join(ids),
+                                   str(seconds)], env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                                  text=True)
+                 for ids in groups(n, math.ceil(n / rigs))]
     try:
-        assert rig_proc.stdout is not None
-        line = rig_proc.stdout.readline()
-        if "READY" not in line:
-            raise RuntimeError("the rig did not start")
+        for rp in rig_procs:
+            assert rp.stdout is not None
+            if "READY" not in rp.stdout.readline():
+                raise RuntimeError("a rig did not start")
         cpu0 = [cpu_seconds(p.pid) for p in nodes]
         wall0 = time.monotonic()
-        reaped0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        rig_proc.wait(timeout=seconds + 60)
-        rig_late = [math.nan, math.nan]
-        for rest in rig_proc.stdout:
-            if rest.startswith("LATE "):
-                rig_late = json.loads(rest[5:])
+        lates = []
+        for rp in rig_procs:
+            rp.wait(timeout=seconds + 60)
+            assert rp.stdout is not None
+            for rest in rp.stdout:
+                if rest.startswith("LATE "):
+                    lates.append(json.loads(rest[5:]))
+        rig_late = np.nanmax(np.array(lates)[:, :2], axis=0).tolist() if lates \
+            else [math.nan] * 2
+        rig_cpu = float(sum(x[2] for x in lates)) if len(lates) == len(rig_procs) \
+            else math.nan
         wall = time.monotonic() - wall0
-        reaped = resource.getrusage(resource.RUSAGE_CHILDREN)      # only the rig, so far
-        rig_cpu = (reaped.ru_utime + reaped.ru_stime - reaped0.ru_utime - reaped0.ru_stime)
         cpu = [cpu_seconds(p.pid) - c for p, c in zip(nodes, cpu0, strict=True)]
         time.sleep(1.5)             # the last poses and one more diagnostics round
     finally:
@@ -218,14 +236,14 @@ def run(n: int, take: str, seconds: float, env: dict, config: Path,
     p50 = [float(d.get("latency_p50_ms") or "nan") for d in diags.values()]
     p99 = [float(d.get("latency_p99_ms") or "nan") for d in diags.values()]
     skipped = [int(d.get("poses_skipped_behind") or 0) for d in diags.values()]
-    return {"bodies": n, "wall_s": wall,
+    return {"bodies": n, "per_process": per_process, "rigs": len(rig_procs), "wall_s": wall,
             "processing_p50_ms": float(np.nanmax(p50)) if p50 else float("nan"),
             "processing_p99_ms": float(np.nanmax(p99)) if p99 else float("nan"),
             "age_minus_lookahead_p50_ms": float(np.percentile(age, 50)) if age.size else None,
             "age_minus_lookahead_p99_ms": float(np.percentile(age, 99)) if age.size else None,
             "poses_per_s_min": float(min(rates)) if rates else 0.0,
             "poses_skipped_per_body": float(np.mean(skipped)) if skipped else 0.0,
-            "cpu_per_body": float(np.mean(cpu) / wall), "rig_cpu": rig_cpu / wall,
+            "cpu_per_body": float(np.sum(cpu) / n / wall), "rig_cpu": rig_cpu / wall,
             "rig_late_p50_ms": rig_late[0], "rig_late_p99_ms": rig_late[1],
             "bodies_reporting": len(diags)}
 
@@ -239,7 +257,7 @@ def live_estimator_config() -> Path:
 
 def main() -> int:
     if len(sys.argv) > 1 and sys.argv[1] == "--rig":
-        return rig(sys.argv[2], int(sys.argv[3]), float(sys.argv[4]))
+        return rig(sys.argv[2], sys.argv[3].split(","), float(sys.argv[4]))
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--bodies", type=int, nargs="+", default=[1, 2, 4])
     ap.add_argument("--seconds", type=float, default=12.0)
@@ -249,6 +267,11 @@ def main() -> int:
     ap.add_argument("--config", type=Path, default=None,
                     help="estimator YAML (default: config/live.yaml's estimator_config)")
     ap.add_argument("--skeleton-tf", action="store_true", help="TF for every joint too")
+    ap.add_argument("--per-process", type=int, nargs="+", default=[1], metavar="K",
+                    help="bodies per estimator process (estimator_node --bodies); each K "
+                         "is run for every count")
+    ap.add_argument("--rigs", type=int, default=1, metavar="R",
+                    help="rig processes sharing the bodies' sensors")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     config = args.config or live_estimator_config()
@@ -265,18 +288,18 @@ def main() -> int:
           f"{os.cpu_count()} CPUs; {time.strftime('%Y-%m-%d %H:%M')}; six IMUs at 60 Hz + head "
           f"tracker at 72 Hz per body, {args.seconds:g} s each; {args.load} CPU burner(s); "
           f"{config.name}{', skeleton TF' if args.skeleton_tf else ''}")
-    print("bodies | processing p50 / p99 ms | age - lookahead p50 / p99 ms | poses/s (min) | "
-          "skipped per body | CPU per body | rig CPU | rig late p50 / p99 ms")
+    print("bodies | per process | processing p50 / p99 ms | age - lookahead p50 / p99 ms | "
+          "poses/s (min) | skipped per body | CPU per body | rig CPU | rig late p50 / p99 ms")
     from fusion_poser_ros.cpu_load import CpuLoad
 
     rows = []
-    for n in args.bodies:
+    for n, k in [(n, k) for n in args.bodies for k in args.per_process if k <= n or k == 1]:
         with CpuLoad(args.load):
-            r = run(n, take, args.seconds, env, config, args.skeleton_tf)
+            r = run(n, take, args.seconds, env, config, args.skeleton_tf, k, args.rigs)
         r["load_processes"] = args.load
         rows.append(r)
         a50, a99 = r["age_minus_lookahead_p50_ms"], r["age_minus_lookahead_p99_ms"]
-        print(f"{n:6d} | {r['processing_p50_ms']:6.2f} / {r['processing_p99_ms']:6.2f} | "
+        print(f"{n:6d} | {k:11d} | {r['processing_p50_ms']:6.2f} / {r['processing_p99_ms']:6.2f} | "
               f"{a50 if a50 is not None else float('nan'):7.1f} / "
               f"{a99 if a99 is not None else float('nan'):7.1f} | "
               f"{r['poses_per_s_min']:5.1f} | {r['poses_skipped_per_body']:5.0f} | "

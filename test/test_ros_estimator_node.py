@@ -276,19 +276,31 @@ def test_calibration_file_is_plain_data(faulty_session):
     assert math.isfinite(state["phi_rad"]) and 1.0 < state["standing_height_m"] < 2.2
 
 
-def test_two_bodies_side_by_side_in_namespaces(ros_env, tmp_path, data):
-    """Two estimators under /p1 and /p2 (relative topic names), body ids a and b: separate
-    poses, TF roots body_a/body_root and body_b/body_root, separate calibration files."""
+@pytest.mark.parametrize("one_process", [False, True], ids=["a process each", "one process"])
+def test_two_bodies_side_by_side_in_namespaces(ros_env, tmp_path, data, one_process):
+    """Two estimators, body ids a and b, in namespaces (relative topic names): separate
+    poses, TF roots body_a/body_root and body_b/body_root, separate calibration files.
+    Started as two processes under /p1 and /p2, or as one process serving both
+    (``--bodies a,b``: namespaces /body_a and /body_b, one DDS participant)."""
     from fusion_poser_ros.msg import BodyPose
     from tf2_msgs.msg import TFMessage
 
-    procs = [start_estimator(ros_env, tmp_path, "-r", f"__ns:=/{ns}", "-p", f"body_id:={b}")
-             for ns, b in (("p1", "a"), ("p2", "b"))]
+    if one_process:
+        spaces = {"a": "body_a", "b": "body_b"}
+        procs = [subprocess.Popen(
+            [sys.executable, "-m", "fusion_poser_ros.ros.estimator_node", "--bodies", "a,b",
+             "--ros-args", "-p", f"calibration_dir:={tmp_path / 'calibrations'}"],
+            env=ros_env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            text=True)]
+    else:
+        spaces = {"a": "p1", "b": "p2"}
+        procs = [start_estimator(ros_env, tmp_path, "-r", f"__ns:=/{ns}", "-p", f"body_id:={b}")
+                 for b, ns in spaces.items()]
     listener = Listener("fp_test_two_bodies")
     node = listener.node
     got = {"a": [], "b": []}
     roots = set()
-    for ns in ("p1", "p2"):
+    for ns in spaces.values():
         node.create_subscription(BodyPose, f"/{ns}/body/pose",
                                  lambda m, ns=ns: got[m.body_id].append(ns), 1000)
     node.create_subscription(TFMessage, "/tf", lambda m: roots.update(
@@ -296,17 +308,41 @@ def test_two_bodies_side_by_side_in_namespaces(ros_env, tmp_path, data):
     listener.spin()
     try:
         run_rig(ros_env, tmp_path, {"take": str(data / TAKE), "duration_s": 4.0,
-                                    "namespaces": ["/p1", "/p2"]}, "two")
+                                    "namespaces": [f"/{ns}" for ns in spaces.values()]}, "two")
         assert wait_for(lambda: len(got["a"]) > 60 and len(got["b"]) > 60, 5.0), \
             {k: len(v) for k, v in got.items()}
         outs = [stop(p) for p in procs]
     finally:
         kill_all(procs, listener)
     assert all(rc == 0 for rc, _ in outs), [o[-2000:] for _, o in outs]
-    assert set(got["a"]) == {"p1"} and set(got["b"]) == {"p2"}
+    assert set(got["a"]) == {spaces["a"]} and set(got["b"]) == {spaces["b"]}
     assert {"body_a/body_root", "body_b/body_root"} <= roots
     assert {p.name for p in (tmp_path / "calibrations").glob("*.json")} == {
         "body_a.json", "body_b.json"}
+
+
+@pytest.mark.parametrize("bodies, needle", [
+    ("a,a", "distinct body ids"), ("", "distinct body ids"), ("a,b/c", "parameter body_id")])
+def test_bad_bodies_are_refused(ros_env, tmp_path, bodies, needle):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fusion_poser_ros.ros.estimator_node", "--bodies", bodies,
+         "--ros-args", "-p", f"calibration_dir:={tmp_path / 'calibrations'}"],
+        env=ros_env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 2 and needle in out, out[-2000:]
+
+
+def test_bodies_argument_is_taken_before_ros_args():
+    from fusion_poser_ros.ros.estimator_node import bodies_argument
+
+    assert bodies_argument(["prog", "--bodies", "1,2", "--ros-args", "-p", "x:=1"]) == (
+        ["1", "2"], ["prog", "--ros-args", "-p", "x:=1"])
+    assert bodies_argument(["prog", "--bodies=7"]) == (["7"], ["prog"])
+    # After --ros-args it is not ours (rclpy would refuse it): left alone.
+    assert bodies_argument(["prog", "--ros-args", "--bodies", "1"]) == (
+        None, ["prog", "--ros-args", "--bodies", "1"])
+    with pytest.raises(ValueError, match="expected body ids"):
+        bodies_argument(["prog", "--bodies"])
 
 
 @pytest.mark.parametrize("chain", [True, "static_room"])

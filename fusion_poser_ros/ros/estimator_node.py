@@ -35,6 +35,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
@@ -625,8 +626,47 @@ def _status_type():
     return SensorStatusArray
 
 
+def bodies_argument(argv: list[str]) -> tuple[list[str] | None, list[str]]:
+    """``--bodies 1,2,3`` before ``--ros-args``: the body ids one process serves (None:
+    one body, as the parameters say) and the arguments without it."""
+    args = list(argv)
+    end = args.index("--ros-args") if "--ros-args" in args else len(args)
+    for i, a in enumerate(args[1:end], start=1):
+        value = None
+        if a == "--bodies":
+            if i + 1 >= end:
+                raise ValueError("--bodies: expected body ids, e.g. --bodies 1,2,3")
+            value, drop = args[i + 1], 2
+        elif a.startswith("--bodies="):
+            value, drop = a.split("=", 1)[1], 1
+        if value is not None:
+            ids = [b.strip() for b in value.split(",") if b.strip()]
+            if not ids or len(set(ids)) != len(ids):
+                raise ValueError(f"--bodies: expected distinct body ids, e.g. 1,2,3; got "
+                                 f"{value!r}")
+            del args[i:i + drop]
+            return ids, args
+    return None, args
+
+
+def serve_bodies(ids: list[str]) -> list[EstimatorNode]:
+    """One estimator node per body in this process: namespace /body_<id>, body_id <id>,
+    every other parameter from the command line (``-p`` applies to every node). One DDS
+    participant and one executor serve them all (a process per body costs its own)."""
+    return [EstimatorNode(namespace="/" + topics.body_name(b),
+                          parameter_overrides=[Parameter("body_id", value=b)])
+            for b in ids]
+
+
 def main(argv: list[str] | None = None) -> int:
-    return run_node(EstimatorNode, "estimator", argv)
+    try:
+        ids, argv = bodies_argument(list(sys.argv if argv is None else argv))
+    except ValueError as e:
+        print(f"estimator: {e}", file=sys.stderr)
+        return 2
+    if ids is None:
+        return run_node(EstimatorNode, "estimator", argv)
+    return run_node(lambda: serve_bodies(ids), "estimator", argv)
 
 
 if __name__ == "__main__":

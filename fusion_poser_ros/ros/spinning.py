@@ -59,7 +59,8 @@ def _interrupted(error: BaseException) -> bool:
 def run_node(make: Callable[[], N], prog: str, argv: list[str] | None = None,
              until: Callable[[N], bool] | None = None,
              exit_code: Callable[[N], int] | None = None) -> int:
-    """A node's ``main``: init with ``argv`` (ROS arguments), build, spin; 2 with the reason
+    """A node's ``main``: init with ``argv`` (ROS arguments), build (one node or a list of
+    them, spun on one executor), spin; 2 with the reason
     on stderr when the node refuses its parameters or configuration; 0 when stopped at any
     moment. ``exit_code(node)``, if given, decides the status after a clean spin."""
     try:
@@ -77,5 +78,6 @@ def run_node(make: Callable[[], N], prog: str, argv: list[str] | None = None,
             raise
         rclpy.try_shutdown()
         return 0
-    rc = spin([node], None if until is None else (lambda: until(node)))
+    nodes = node if isinstance(node, list) else [node]     # one process, several nodes
+    rc = spin(nodes, None if until is None else (lambda: until(node)))
     return rc if exit_code is None else exit_code(node)
