@@ -203,9 +203,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
           f"(+ {doc['lookahead_ms']:.0f} ms lookahead){doc_load}")
     age = doc["pose_age_on_arrival_ms"]
     states = ", ".join(f"{v} {k}" for k, v in sorted(doc["states"].items()))
+    live_states, off_states = (", ".join(f"{v} {k}" for k, v in sorted(doc[key].items()))
+                               for key in ("states_before_the_end",
+                                           "states_offline_same_samples"))
     print(f"pose age on arrival p50 {age['p50']:.0f} ms, p99 {age['p99']:.0f} ms (with the "
-          f"take's end {doc['pose_age_with_the_end_ms']['p99']:.0f} ms); "
-          f"poses: {states}")
+          f"take's end {doc['pose_age_with_the_end_ms']['p99']:.0f} ms); poses: {states}; "
+          f"without the last {demo.END_S:g} s: {live_states} (offline, same samples: "
+          f"{off_states})")
     print(f"wrote {out / 'report.md'}, {out / 'skeletons.png'}"
           + (f", {doc['bag']}" if doc["bag"] else ""))
     return 0 if live.get("frames", 0) else 1

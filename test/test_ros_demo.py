@@ -35,6 +35,9 @@ def test_demo_records_reports_and_the_bag_evaluates_the_same(tmp_path, data, mon
     # DDS adds nothing but timing: the same samples offline give the same accuracy.
     assert abs(live["mpjpe_mm"] - off["mpjpe_mm"]) < 0.1 * off["mpjpe_mm"] + 2.0
     assert doc["sensors"]["head"]["rejected"] == 0
+    # States are compared with the same samples offline, without the take's end.
+    assert doc["states_before_the_end"].get("tracking", 0) > 100
+    assert doc["states_offline_same_samples"].get("tracking", 0) > 100
     # The bag holds what the rig sent; evaluated offline it gives the live numbers
     # (within resampling: the bag's 72 Hz tracker is interpolated onto the model clock).
     # The demo calibrated on mocap data into its own folder; the live rig's is untouched.

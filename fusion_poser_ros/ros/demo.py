@@ -119,14 +119,21 @@ def _predictions(take_id: str, rate: float, frames: np.ndarray, states, position
         latency_ms=np.asarray(latency), padded=np.zeros(len(frames), dtype=bool))
 
 
-def offline(events: SensorEvents, settings, base: float) -> dict[float, tuple]:
-    """The same samples through an Estimator in this process, no DDS: stamp -> pose."""
+def offline(events: SensorEvents, settings, base: float
+            ) -> tuple[dict[float, tuple], dict[str, int]]:
+    """The same samples through an Estimator in this process, no DDS: stamp -> pose, and
+    the outputs per state before the take's last END_S (what live should match: a state
+    only live shows is the live path's, not the sensors')."""
     out = {}
+    states: Counter = Counter()
+    end = base + float(events.stamps[-1]) - END_S     # as the pose age: the run's comment
     for o in feed(Estimator(settings), from_events(events, base)):
+        if o.stamp <= end:
+            states[State(o.state).name.lower()] += 1
         if o.has_pose:
             out[round(o.stamp, 6)] = (o.state, o.positions, o.orientations, o.root_velocity,
                                       o.latency_ms)
-    return out
+    return out, dict(states)
 
 
 def evaluate(events: SensorEvents, stamps, states, positions, orientations, velocity,
@@ -396,7 +403,7 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
     sel = lambda xs: [xs[i] for i in with_pose]                    # noqa: E731
     live = evaluate(events, sel(g.stamp), sel(g.state), sel(g.positions), sel(g.orientations),
                     sel(g.velocity), sel(g.latency_ms), base, standing)
-    ref = offline(events, settings, base)
+    ref, offline_states = offline(events, settings, base)
     keys = sorted(ref)
     off = evaluate(events, keys, [ref[k][0] for k in keys], [ref[k][1] for k in keys],
                    [ref[k][2] for k in keys], [ref[k][3] for k in keys],
@@ -410,9 +417,16 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
     age_ms = age_all[stamps <= base + float(events.stamps[-1]) - END_S] if g.stamp \
         else age_all
     states = {State(s).name.lower(): int(np.sum(np.array(g.state) == s)) for s in set(g.state)}
+    before_end = np.array(g.state)[stamps <= base + float(events.stamps[-1]) - END_S] \
+        if g.stamp else np.zeros(0, dtype=np.int64)
+    states_before_end = {State(s).name.lower(): int(np.sum(before_end == s))
+                         for s in set(before_end.tolist())}
     doc = {
         "take": events.take_id, "noise": noise, "seed": seed, "wall_s": wall,
         "motion_s": events.duration_s, "poses_received": len(g.stamp), "states": states,
+        # Without the take's last END_S, live and offline (the sensors' own gaps):
+        "states_before_the_end": states_before_end,
+        "states_offline_same_samples": offline_states,
         "live": live, "offline_same_samples": off,
         "processing_ms": _percentiles(node_lat),
         "pose_age_on_arrival_ms": _percentiles(age_ms),
@@ -489,9 +503,14 @@ def _write_report(doc: dict, path: Path) -> None:
             ("joint angle error", "angle_deg", "deg"),
             ("root location error", "root_cm", "cm")]
     counts = ", ".join(f"{k} {v}" for k, v in sorted(doc["states"].items()))
+    live_counts, off_counts = (", ".join(f"{k} {v}" for k, v in sorted(doc[key].items()))
+                               for key in ("states_before_the_end",
+                                           "states_offline_same_samples"))
     lines = [f"# Live demo: {doc['take']} (noise {doc['noise']}, seed {doc['seed']})", "",
              f"{doc['motion_s']:.1f} s of motion played as live sensors in {doc['wall_s']:.1f} s; "
-             f"{doc['poses_received']} poses received ({counts}).",
+             f"{doc['poses_received']} poses received ({counts}). Without the last "
+             f"{END_S:g} s (the take's end: the silence timeouts), live: {live_counts}; the "
+             f"same samples offline: {off_counts}.",
              "", "| metric | live (DDS) | same samples offline |", "|---|---|---|"]
     for title, key, unit in rows:
         lines.append(f"| {title} | {_fmt(live, key, unit)} | {_fmt(off, key, unit)} |")
