@@ -253,6 +253,20 @@ def _wait_for_discovery(recorder, topics: list[str], timeout_s: float) -> list[s
         time.sleep(0.02)
 
 
+def _wait_for_publishers(nodes, topics: list[str], timeout_s: float) -> list[str]:
+    """Wait until every subscription of ``nodes`` on one of ``topics`` has matched a
+    publisher: discovery is matched at each end on its own, and a sample written before
+    the reader's end has matched is not delivered (the bag then missed the first one)."""
+    wanted = set(topics)
+    subs = [sub for n in nodes for sub in n.subscriptions if sub.topic_name in wanted]
+    deadline = time.monotonic() + timeout_s
+    while True:
+        short = sorted({sub.topic_name for sub in subs if sub.get_publisher_count() < 1})
+        if not short or time.monotonic() > deadline:
+            return short
+        time.sleep(0.02)
+
+
 def _bag_counts(path: Path) -> dict[str, int]:
     """Messages per topic in the finished bag, as a reader sees them."""
     from .bags.bagfile import open_reader
@@ -346,9 +360,11 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
             if short:
                 print(f"bag: the recorder has not matched {', '.join(short)} within 30 s",
                       flush=True)
-        listeners = Counter(sub.topic_name for n in (*est.subscribing_nodes, monitor,
-                                                     *extra, *([rec_node] if rec_node else []))
-                            for sub in n.subscriptions)
+        here = (*est.subscribing_nodes, monitor, *extra, *([rec_node] if rec_node else []))
+        short = _wait_for_publishers(here, player.topics, 30.0)
+        if short:
+            print(f"the player's {', '.join(short)} not matched within 30 s", flush=True)
+        listeners = Counter(sub.topic_name for n in here for sub in n.subscriptions)
         player.go({t: listeners[t] for t in player.topics if listeners[t]})
         t_wall = time.monotonic()
         deadline = t_wall + timeout_s

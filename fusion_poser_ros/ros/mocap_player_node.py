@@ -30,7 +30,7 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Imu
 from tf2_msgs.msg import TFMessage
 
@@ -61,6 +61,8 @@ PARAMETERS = (
     ParameterSpec("gt_prefix", topics.GT_PREFIX, "frame prefix of the ground-truth joints"),
     ParameterSpec("tracking_frame", topics.TRACKING_FRAME, "frame of the head tracker's world"),
     ParameterSpec("wait_for_subscribers", 0, "start once each input topic has this many"),
+    ParameterSpec("reliable", False, "sensor topics reliable (depth 100) instead of the "
+                  "sensor-data QoS: a reliable recorder in another process then loses none"),
     ParameterSpec("wait_timeout_s", 30.0, "give up waiting for subscribers after this"),
 )
 
@@ -79,11 +81,15 @@ class MocapPlayerNode(Node):
         self.wait_timeout = float(p["wait_timeout_s"])
         # Publishers of every site exist from the start (a listener can match them while
         # the take loads); the take's own sites are checked against them when it is read.
-        self.pub_imu = {site: self.create_publisher(Imu, topics.imu_topic(site),
-                                                    qos_profile_sensor_data)
+        # Best effort like a sensor driver by default. Reliable for the demo's bag: across
+        # processes, best effort drops samples when the machine is busy (a reliable writer
+        # still serves the estimator's best-effort reader, and resends to the recorder).
+        sensor_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE) \
+            if bool(p["reliable"]) else qos_profile_sensor_data
+        self.pub_imu = {site: self.create_publisher(Imu, topics.imu_topic(site), sensor_qos)
                         for site in skeleton.SENSOR_SITES}
         self.pub_head = self.create_publisher(PoseStamped, topics.HEAD_TRACKER_POSE,
-                                              qos_profile_sensor_data)
+                                              sensor_qos)
         self.pub_tf = self.create_publisher(TFMessage, topics.TF, 100)
         self.pub_gt_markers = self.create_publisher(markers.MarkerArray, topics.GT_MARKERS, 10)
         self.events: SensorEvents | None = None

@@ -27,6 +27,7 @@ from multiprocessing.connection import Connection
 import numpy as np
 
 START_TIMEOUT_S = 60.0      # reading a take from xz and synthesizing it: seconds
+SETTLE_S = 0.5              # after every subscriber matched, before the first sample
 
 
 def events_digest(events) -> str:
@@ -50,7 +51,9 @@ def _wait_matched(publishers, required: dict[str, int], timeout_s: float) -> lis
 
 def _child(conn: Connection, take: str, noise: str, seed: int) -> None:
     import rclpy
+    from rclpy.duration import Duration
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
 
     from ..mocap.sources import resolve_take
     from ..synth.playback import live_events
@@ -64,7 +67,8 @@ def _child(conn: Connection, take: str, noise: str, seed: int) -> None:
     stop = threading.Event()
     try:
         with _counting_publishes() as sent:
-            player = MocapPlayerNode(events=events, gate=gate)
+            player = MocapPlayerNode(events=events, gate=gate, parameter_overrides=[
+                Parameter("reliable", value=True)])     # the bag loses none (the node's doc)
             pubs = list(player.publishers)
             conn.send(("ready", sorted({p.topic_name for p in pubs}), events_digest(events)))
 
@@ -78,6 +82,10 @@ def _child(conn: Connection, take: str, noise: str, seed: int) -> None:
                                 player.get_logger().warning(
                                     f"not every subscriber matched {', '.join(short)} "
                                     "within 30 s: playing anyway")
+                            # Both ends report the match before the reliable handshake
+                            # is done: a sample written at once was still lost to the
+                            # recorder now and then (the first one or two of a topic).
+                            time.sleep(SETTLE_S)
                             gate.set()
                         elif msg[0] == "stop":
                             break
@@ -97,6 +105,11 @@ def _child(conn: Connection, take: str, noise: str, seed: int) -> None:
             if player.started.is_set() and not told_start:
                 conn.send(("started", player.start_stamp))
             player.stop()
+            # The last samples may still be in flight: a reliable reader (the recorder) has
+            # them only once acknowledged, and a writer that is gone resends nothing.
+            for pub in player.pub_imu.values():
+                pub.wait_for_all_acked(Duration(seconds=2.0))
+            player.pub_head.wait_for_all_acked(Duration(seconds=2.0))
             conn.send(("done", _per_topic(sent, {p.topic_name for p in pubs}), player.failed))
             executor.remove_node(player)
             player.destroy_node()
