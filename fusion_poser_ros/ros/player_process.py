@@ -2,8 +2,11 @@
 
 In one process, the player's 430 messages a second and the estimator shared Python's
 GIL: beside two CPU burners a pose waited for the player's publishing as well as for the
-machine (the demo's pose age p99 76-163 ms against bench_ros's 43 ms, where every node
-has its own process). A live rig's drivers are other processes too.
+machine (the demo's pose age p99 76-163 ms over three runs; with the player here, 73-107
+ms: docs/ros.md, "Measured"). A live rig's drivers are other processes too. The sensors
+go out reliably, after a settle time, and the child waits for their acknowledgements
+before it ends, so the demo's bag still holds every sample (across processes a best-effort
+sample, or one written right after the match, can be lost).
 
 The child synthesizes the same sensor events as the parent (``live_events`` of the same
 take, profile and seed, checked by a digest) and talks to the parent over a pipe with
