@@ -27,7 +27,7 @@ import math
 import os
 import time
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -224,6 +224,18 @@ def _per_topic(sent: dict[int, list], topics) -> dict[str, int]:
     return dict(out)
 
 
+def wait_until(short: Callable[[], list[str]], timeout_s: float,
+               alive: Callable[[], bool] = lambda: True) -> list[str]:
+    """Poll ``short()`` (the topics still not ready) until it is empty, ``timeout_s`` has
+    passed or ``alive()`` is false; what is still short then."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        left = short()
+        if not left or time.monotonic() > deadline or not alive():
+            return left
+        time.sleep(0.02)
+
+
 def _wait_for_recorder(recorder, publishing: list, nodes: list, timeout_s: float
                        ) -> list[str]:
     """Wait until every publisher of ``publishing`` on a recorded topic has matched the
@@ -232,25 +244,17 @@ def _wait_for_recorder(recorder, publishing: list, nodes: list, timeout_s: float
     topics = set(recorder.topics)
     local = Counter(sub.topic_name for n in nodes for sub in n.subscriptions)
     pubs = [p for n in publishing for p in n.publishers if p.topic_name in topics]
-    deadline = time.monotonic() + timeout_s
-    while True:
-        short = sorted({p.topic_name for p in pubs
-                        if p.get_subscription_count() < local[p.topic_name] + 1})
-        if not short or time.monotonic() > deadline or not recorder.alive():
-            return short
-        time.sleep(0.02)
+    return wait_until(lambda: sorted({p.topic_name for p in pubs
+                                      if p.get_subscription_count() < local[p.topic_name] + 1}),
+                      timeout_s, recorder.alive)
 
 
 def _wait_for_discovery(recorder, topics: list[str], timeout_s: float) -> list[str]:
     """Wait until the recorder subscribes to each of ``topics`` it records (another
     process's publishers: it finds them by discovery); those still waiting."""
     wanted = set(topics) & set(recorder.topics)
-    deadline = time.monotonic() + timeout_s
-    while True:
-        short = sorted(wanted & set(recorder.waiting_for))
-        if not short or time.monotonic() > deadline or not recorder.alive():
-            return short
-        time.sleep(0.02)
+    return wait_until(lambda: sorted(wanted & set(recorder.waiting_for)), timeout_s,
+                      recorder.alive)
 
 
 def _wait_for_publishers(nodes, topics: list[str], timeout_s: float) -> list[str]:
@@ -259,12 +263,8 @@ def _wait_for_publishers(nodes, topics: list[str], timeout_s: float) -> list[str
     the reader's end has matched is not delivered (the bag then missed the first one)."""
     wanted = set(topics)
     subs = [sub for n in nodes for sub in n.subscriptions if sub.topic_name in wanted]
-    deadline = time.monotonic() + timeout_s
-    while True:
-        short = sorted({sub.topic_name for sub in subs if sub.get_publisher_count() < 1})
-        if not short or time.monotonic() > deadline:
-            return short
-        time.sleep(0.02)
+    return wait_until(lambda: sorted({sub.topic_name for sub in subs
+                                      if sub.get_publisher_count() < 1}), timeout_s)
 
 
 def _bag_counts(path: Path) -> dict[str, int]:

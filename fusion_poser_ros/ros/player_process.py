@@ -41,17 +41,6 @@ def events_digest(events) -> str:
     return h.hexdigest()[:16]
 
 
-def _wait_matched(publishers, required: dict[str, int], timeout_s: float) -> list[str]:
-    """Wait until every publisher has its topic's required subscribers; those short."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        short = sorted({p.topic_name for p in publishers
-                        if p.get_subscription_count() < required.get(p.topic_name, 0)})
-        if not short or time.monotonic() > deadline:
-            return short
-        time.sleep(0.02)
-
-
 def _child(conn: Connection, take: str, noise: str, seed: int) -> None:
     import rclpy
     from rclpy.duration import Duration
@@ -61,7 +50,7 @@ def _child(conn: Connection, take: str, noise: str, seed: int) -> None:
     from ..mocap.sources import resolve_take
     from ..synth.playback import live_events
     from ..synth.settings import load_settings
-    from .demo import _counting_publishes, _per_topic
+    from .demo import _counting_publishes, _per_topic, wait_until
     from .mocap_player_node import MocapPlayerNode
 
     events = live_events(resolve_take(take), load_settings(), noise, seed)
@@ -80,7 +69,10 @@ def _child(conn: Connection, take: str, noise: str, seed: int) -> None:
                     while not stop.is_set():
                         msg = conn.recv()
                         if msg[0] == "go":
-                            short = _wait_matched(pubs, msg[1], 30.0)
+                            short = wait_until(lambda need=msg[1]: sorted(
+                                {p.topic_name for p in pubs
+                                 if p.get_subscription_count() < need.get(p.topic_name, 0)}),
+                                30.0)
                             if short:
                                 player.get_logger().warning(
                                     f"not every subscriber matched {', '.join(short)} "
