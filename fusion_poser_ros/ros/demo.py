@@ -119,21 +119,25 @@ def _predictions(take_id: str, rate: float, frames: np.ndarray, states, position
         latency_ms=np.asarray(latency), padded=np.zeros(len(frames), dtype=bool))
 
 
-def offline(events: SensorEvents, settings, base: float
+def state_counts(states) -> dict[str, int]:
+    """Outputs per state name (calibrating, tracking, ...)."""
+    return {State(k).name.lower(): n for k, n in Counter(int(x) for x in states).items()}
+
+
+def offline(events: SensorEvents, settings, base: float, end: float
             ) -> tuple[dict[float, tuple], dict[str, int]]:
     """The same samples through an Estimator in this process, no DDS: stamp -> pose, and
-    the outputs per state before the take's last END_S (what live should match: a state
-    only live shows is the live path's, not the sensors')."""
+    the outputs per state up to stamp ``end`` (what live should match: a state only live
+    shows is the live path's, not the sensors')."""
     out = {}
-    states: Counter = Counter()
-    end = base + float(events.stamps[-1]) - END_S     # as the pose age: the run's comment
+    states = []
     for o in feed(Estimator(settings), from_events(events, base)):
         if o.stamp <= end:
-            states[State(o.state).name.lower()] += 1
+            states.append(o.state)
         if o.has_pose:
             out[round(o.stamp, 6)] = (o.state, o.positions, o.orientations, o.root_velocity,
                                       o.latency_ms)
-    return out, dict(states)
+    return out, state_counts(states)
 
 
 def evaluate(events: SensorEvents, stamps, states, positions, orientations, velocity,
@@ -389,9 +393,9 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
         est.stop_inputs()               # its input thread publishes no more
         if recorder is not None:
             recorder.close()            # takes what is queued, then finishes the bag
-            published = dict(Counter(_per_topic(sent, set(recorder.topics)))
-                             + Counter({t: n for t, n in player.published.items()
-                                        if t in set(recorder.topics)}))
+            recorded = set(recorder.topics)
+            published = dict(Counter(_per_topic(sent, recorded)) + Counter(
+                {t: n for t, n in player.published.items() if t in recorded}))
         outputs = {"teleop_targets_published": sum(getattr(n, "published", 0) for n in extra),
                    "vmc_sent": sum(n.sender.sent for n in extra if hasattr(n, "sender"))}
         for n in (est, monitor, *extra):
@@ -419,24 +423,23 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
     sel = lambda xs: [xs[i] for i in with_pose]                    # noqa: E731
     live = evaluate(events, sel(g.stamp), sel(g.state), sel(g.positions), sel(g.orientations),
                     sel(g.velocity), sel(g.latency_ms), base, standing)
-    ref, offline_states = offline(events, settings, base)
+    # The take's last END_S of input is left out of the pose age and the state counts:
+    # those frames wait for the silence timeouts once the take ends (100-160 ms more),
+    # which a live rig never does (bench_ros leaves the end out too).
+    end = base + float(events.stamps[-1]) - END_S
+    ref, offline_states = offline(events, settings, base, end)
     keys = sorted(ref)
     off = evaluate(events, keys, [ref[k][0] for k in keys], [ref[k][1] for k in keys],
                    [ref[k][2] for k in keys], [ref[k][3] for k in keys],
                    [ref[k][4] for k in keys], base, standing)
-    # Age of a pose on arrival: lookahead + processing + DDS, from the pose's own stamp.
-    # Without the last half second of input: those frames wait for the silence timeouts
-    # once the take ends (100-160 ms more), which a live rig never does (bench_ros leaves
-    # the end out too); every pose's age is reported besides.
+    # Age of a pose on arrival: lookahead + processing + DDS, from the pose's own stamp;
+    # every pose's age is reported besides.
     stamps = np.array(g.stamp, dtype=np.float64)
-    age_all = (np.array(g.receive) - stamps) * 1e3 if g.stamp else np.zeros(0)
-    age_ms = age_all[stamps <= base + float(events.stamps[-1]) - END_S] if g.stamp \
-        else age_all
-    states = {State(s).name.lower(): int(np.sum(np.array(g.state) == s)) for s in set(g.state)}
-    before_end = np.array(g.state)[stamps <= base + float(events.stamps[-1]) - END_S] \
-        if g.stamp else np.zeros(0, dtype=np.int64)
-    states_before_end = {State(s).name.lower(): int(np.sum(before_end == s))
-                         for s in set(before_end.tolist())}
+    before_end = stamps <= end
+    age_all = (np.array(g.receive, dtype=np.float64) - stamps) * 1e3
+    age_ms = age_all[before_end]
+    states = state_counts(g.state)
+    states_before_end = state_counts(np.array(g.state, dtype=np.int64)[before_end])
     doc = {
         "take": events.take_id, "noise": noise, "seed": seed, "wall_s": wall,
         "motion_s": events.duration_s, "poses_received": len(g.stamp), "states": states,
