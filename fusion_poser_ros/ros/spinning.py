@@ -34,6 +34,9 @@ def spin(nodes, until: Callable[[], bool] | None = None, executor=None) -> int:
                 executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception as e:  # noqa: BLE001 - the signal shut the context under a wait
+        if not _interrupted(e):     # ("context is not valid" from rcl): a stop, else raised
+            raise
     finally:
         for n in nodes:
             try:
