@@ -5,6 +5,7 @@ long to play (the take is tiled), and faults at given times (s from the start):
   silence:   [{"sensor": "left_wrist", "from": 4, "to": 6}]   (sensor or "head_tracker")
   bad_quaternions: [{"sensor": "head", "at": 3.0, "kind": "nan" | "zero" | "non_unit"}]
   duplicates / out_of_order: [{"sensor": "pelvis", "at": 2.5}]
+  malformed: [{"sensor": "right_wrist", "at": 3.6}]   (a sample's CDR bytes cut short)
   clock_jump: {"at": 9.0, "by": -8.0}     (every stamp after it; a bag that loops)
 "namespaces": ["/p1", "/p2"] publishes the same rig to each (default: the root namespace).
 "tracker_tf": true sends the head pose on /tf instead, as a chain tracking -> room -> hmd
@@ -23,6 +24,7 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu
 from tf2_msgs.msg import TFMessage
 
@@ -63,6 +65,9 @@ def main():
     for f in faults.get("duplicates", []):
         i = int(np.flatnonzero((sensor == names.index(f["sensor"])) & (stamps >= f["at"]))[0])
         extra.append((i, "duplicate"))
+    for f in faults.get("malformed", []):
+        i = int(np.flatnonzero((sensor == names.index(f["sensor"])) & (stamps >= f["at"]))[0])
+        extra.append((i, "truncated"))
     swaps = set()
     for f in faults.get("out_of_order", []):
         idx = np.flatnonzero((sensor == names.index(f["sensor"])) & (stamps >= f["at"]))
@@ -101,7 +106,8 @@ def main():
     base = node.get_clock().now().nanoseconds * 1e-9 + 0.05
     wall0 = time.monotonic() + 0.05
     speed = plan.get("speed", 1.0)
-    sent = {"messages": 0, "bad": 0, "duplicates": 0, "swapped": 0, "base": base}
+    sent = {"messages": 0, "bad": 0, "duplicates": 0, "swapped": 0, "malformed": 0,
+            "base": base}
 
     def make(i, stamp, kind=None):
         k = int(sensor[i])
@@ -148,6 +154,10 @@ def main():
                 for pubs in rigs:
                     pubs[k].publish(msg)
                 sent["duplicates"] += 1
+            elif kind == "truncated":       # raw bytes: no message object can be this
+                for pubs in rigs:
+                    pubs[k].publish(serialize_message(msg)[:40])
+                sent["malformed"] += 1
             else:
                 k2, bad = make(i, stamp + 1e-4, kind)
                 for pubs in rigs:

@@ -125,6 +125,8 @@ def faulty_session(ros_env, tmp_path_factory, data):
                                 {"sensor": "head", "at": 3.2, "kind": "zero"},
                                 {"sensor": "left_leg", "at": 3.4, "kind": "non_unit"}],
             "duplicates": [{"sensor": "pelvis", "at": 2.5}],
+            "malformed": [{"sensor": "right_wrist", "at": 3.6},
+                          {"sensor": "head_tracker", "at": 3.7}],
             "out_of_order": [{"sensor": "right_leg", "at": 2.7}],
             "silence": [{"sensor": "left_wrist", "from": 4.5, "to": 6.5},
                         {"sensor": "head_tracker", "from": 8.0, "to": 8.6}],
@@ -197,6 +199,12 @@ def test_bad_samples_and_clock_jump_are_counted(faulty_session):
     assert int(right_leg.get("reordered", 0)) + sum(
         int(v) for k, v in right_leg.items() if k.startswith("rejected_")) >= 1, right_leg
     assert int(main["timeline_resets"]) >= 1, main
+    # Cut-short CDR bytes on an IMU topic and on the head pose: dropped, counted, warned
+    # once each naming the topic; the node went on (below).
+    assert faulty_session["sent"]["malformed"] == 2
+    assert int(main["malformed_messages"]) == 2, main
+    for topic in ("imu/right_wrist/data", "head_tracker/pose"):
+        assert f"{topic}: a malformed message was dropped" in faulty_session["log"]
     # Tracking resumed on the new timeline after the jump back.
     poses = faulty_session["poses"]
     t = np.array([p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec for p in poses])

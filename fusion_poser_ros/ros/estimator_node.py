@@ -49,7 +49,7 @@ from ..runtime.estimator import Estimator, PoseEstimate, State
 from ..runtime.settings import load_estimator_settings
 from ..runtime.stamp_clock import StampClock
 from . import conversions as cv
-from . import markers, topics
+from . import markers, topics, wire
 from .parameters import ParameterSpec, declare_checked
 from .spinning import run_node
 
@@ -142,6 +142,7 @@ class EstimatorNode(Node):
         self._warned: set[str] = set()
         self.last_receive = -math.inf   # perf_counter of the newest input message
         self.wrong_frame = 0            # head poses in another frame than tracking_frame
+        self.malformed = 0              # input messages that could not be read
 
         data = MutuallyExclusiveCallbackGroup()
         self.service_group = ReentrantCallbackGroup()
@@ -168,19 +169,26 @@ class EstimatorNode(Node):
                 start_parameter_services=False)
             sub_node = self._input_node
 
-        def subscribe(msg_type, topic: str, handler) -> None:
-            # Polled, the QoS warning handler is never run (no executor waits on the
-            # inputs node); a best-effort volatile reader matches any sensor publisher.
-            sub = sub_node.create_subscription(msg_type, topic, handler, inputs,
+        def subscribe(msg_type, topic: str, decode, handler) -> None:
+            # Raw: the bytes are read by ``wire`` (rclpy's message objects cost more than
+            # the estimator). Polled, the QoS warning handler is never run (no executor
+            # waits on the inputs node); a best-effort volatile reader matches any sensor
+            # publisher.
+            def on_message(data: bytes, info) -> None:
+                sample = self._decoded(topic, decode, data)
+                if sample is not None:
+                    handler(sample, info)
+            sub = sub_node.create_subscription(msg_type, topic, on_message, inputs,
                                                event_callbacks=self._input_events(topic),
-                                               callback_group=data)
-            self._polled.append((sub, handler))
+                                               callback_group=data, raw=True)
+            self._polled.append((sub, topic, decode, handler))
 
         for site in skeleton.SENSOR_SITES:
-            subscribe(Imu, settings.sites[site].topic, self._imu_callback(site))
+            subscribe(Imu, settings.sites[site].topic, wire.imu, self._imu_callback(site))
         self.tf_source = None
         if source == "topic":
-            subscribe(PoseStamped, settings.tracker.topic, self._on_head_pose)
+            subscribe(PoseStamped, settings.tracker.topic, wire.pose_stamped,
+                      self._on_head_pose)
         else:
             self.tf_source = (self.frame, str(p["head_tracker_frame"]))
             self._tf_edges: dict[str, tuple[str, np.ndarray, np.ndarray, float]] = {}
@@ -227,13 +235,22 @@ class EstimatorNode(Node):
 
     # -- inputs --------------------------------------------------------------------------
 
+    def _decoded(self, topic: str, decode, data: bytes) -> wire.Stamped | None:
+        """One raw input message read, or None (warned once per topic) if malformed."""
+        try:
+            return decode(data)
+        except ValueError as e:
+            self.malformed += 1
+            self._warn_once(f"malformed {topic}", f"{topic}: a malformed message was "
+                            f"dropped ({e}; counted in diagnostics)")
+            return None
+
     def _imu_callback(self, site: str):
-        def on_imu(msg: Imu, info) -> None:
+        def on_imu(sample: wire.Stamped, info) -> None:
             t0 = time.perf_counter()
-            stamp, q, acc = cv.from_imu(msg)
-            self.frame_ids[site] = msg.header.frame_id
-            self._push(t0, info, stamp,
-                       lambda: self.estimator.push_imu(site, stamp, q, acc))
+            self.frame_ids[site] = sample.frame_id
+            self._push(t0, info, sample.stamp, lambda: self.estimator.push_imu(
+                site, sample.stamp, sample.quaternion, sample.vector))
         return on_imu
 
     def _push(self, t0: float, info, stamp: float, push) -> None:
@@ -253,9 +270,9 @@ class EstimatorNode(Node):
                 if self.context.ok():
                     self.get_logger().error(f"input thread stopped: {e!r}")
                 return
-            for *_, handler, msg, info in batch:
+            for *_, handler, sample, info in batch:
                 try:
-                    handler(msg, info)
+                    handler(sample, info)
                 except Exception as e:  # noqa: BLE001 - one bad message must not stop input
                     self._warn_once(f"input {type(e).__name__}",
                                     f"an input message could not be handled: {e!r}")
@@ -267,16 +284,17 @@ class EstimatorNode(Node):
         """Every queued input message, in stamp order (a backlog is not handed over
         round robin); raises when the subscriptions are gone."""
         batch = []
-        for sub, handler in self._polled:
+        for sub, topic, decode, handler in self._polled:
             while True:
                 with sub.handle:
                     taken = sub.handle.take_message(sub.msg_type, sub.raw)
                 if taken is None:
                     break
-                msg, info = taken
-                stamp = msg.header.stamp
-                batch.append((stamp.sec, stamp.nanosec, len(batch), handler, msg, info))
-        batch.sort(key=lambda row: row[:3])
+                data, info = taken
+                sample = self._decoded(topic, decode, data)
+                if sample is not None:
+                    batch.append((sample.stamp, len(batch), handler, sample, info))
+        batch.sort(key=lambda row: row[:2])
         return batch
 
     @property
@@ -311,16 +329,17 @@ class EstimatorNode(Node):
             return False
         return time.time_ns() - received > self.max_queue_delay_ns
 
-    def _on_head_pose(self, msg: PoseStamped, info) -> None:
+    def _on_head_pose(self, sample: wire.Stamped, info) -> None:
         t0 = time.perf_counter()
-        stamp, p, q = cv.from_pose_stamped(msg)
-        self.frame_ids["head_tracker"] = msg.header.frame_id
-        if msg.header.frame_id and msg.header.frame_id != self.frame:
+        frame = sample.frame_id
+        self.frame_ids["head_tracker"] = frame
+        if frame and frame != self.frame:
             self.wrong_frame += 1       # another world than the body's: never mixed in
-            self._warn_once("frame", f"head pose in frame {msg.header.frame_id!r}, expected "
+            self._warn_once("frame", f"head pose in frame {frame!r}, expected "
                             f"{self.frame!r}: rejected (counted in diagnostics)")
             return
-        self._push(t0, info, stamp, lambda: self.estimator.push_tracker(stamp, p, q))
+        self._push(t0, info, sample.stamp, lambda: self.estimator.push_tracker(
+            sample.stamp, sample.vector, sample.quaternion))
 
     def _on_tf(self, msg: TFMessage, info) -> None:
         """Head tracker from /tf: compose the newest transforms from the tracking frame down
@@ -457,6 +476,7 @@ class EstimatorNode(Node):
                                 message=state.name.lower() + (f": {reason}" if reason else ""))
         values = {"state": state.name, "reason": reason, "poses_published": self.published,
                   "timeline_resets": resets, "head_pose_wrong_frame": self.wrong_frame,
+                  "malformed_messages": self.malformed,
                   "calibrated": self.estimator.calibrated,
                   "calibration_quality": "" if rep is None else f"{rep.quality:.2f}",
                   "latency_p50_ms": f"{np.percentile(lat, 50):.2f}" if lat.size else "",

@@ -1,0 +1,109 @@
+"""The estimator's input messages read straight from their serialized (CDR) form.
+
+Six IMUs at 60 Hz and a head tracker at 72 Hz are ~430 messages a second per body. rclpy
+builds a Python object per message (its constructor checks every field in Python), and
+that cost more of the input thread than the estimator's own per-sample work
+(docs/ros.md, "Cheap per body"). The subscriptions take the raw bytes instead, and this
+module reads the few fields the estimator uses with one ``numpy.frombuffer``.
+
+Plain CDR (XCDR1, what rmw_fastrtps and rmw_cyclonedds put on the wire for ROS 2 types):
+a 4-byte encapsulation header (0x00 0x01 little endian, 0x00 0x00 big endian), then the
+fields in order, each aligned to its size from the end of the header. Any other
+encapsulation is handed to rclpy's own deserializer, so nothing valid is refused.
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import NamedTuple
+
+import numpy as np
+
+_ENDIAN = {b"\x00\x01": "<", b"\x00\x00": ">"}   # plain CDR little / big endian
+_HEADER = 4                                          # the encapsulation header
+# sensor_msgs/Imu after its std_msgs/Header: orientation (4), orientation_covariance (9),
+# angular_velocity (3) and its covariance (9), linear_acceleration (3) and its covariance
+# (9), all float64; geometry_msgs/PoseStamped: position (3), orientation (4).
+_IMU_DOUBLES, _IMU_Q, _IMU_ACC = 37, slice(0, 4), slice(25, 28)
+_POSE_DOUBLES, _POSE_P, _POSE_Q = 7, slice(0, 3), slice(3, 7)
+
+
+class Stamped(NamedTuple):
+    """The fields of one input message the estimator takes (core conventions)."""
+
+    stamp: float          # header.stamp, seconds
+    frame_id: str         # header.frame_id
+    quaternion: np.ndarray  # (w, x, y, z) as sent (unnormalised; the estimator checks it)
+    vector: np.ndarray    # Imu: linear_acceleration; PoseStamped: position
+
+
+def _header(data: bytes, what: str) -> tuple[str, float, str, int] | None:
+    """(byte order, stamp, frame_id, offset of the first field after the header), or None
+    for an encapsulation this reader does not handle."""
+    order = _ENDIAN.get(bytes(data[:2]))
+    if order is None:
+        return None
+    if len(data) < _HEADER + 12:
+        raise ValueError(f"{what}: {len(data)} bytes, too short for a header")
+    sec, nanosec, n = struct.unpack_from(order + "iII", data, _HEADER)
+    start = _HEADER + 12
+    if n == 0 or start + n > len(data):
+        raise ValueError(f"{what}: header.frame_id length {n} does not fit in "
+                         f"{len(data)} bytes")
+    frame_id = bytes(data[start:start + n - 1]).decode("utf-8", "replace")  # n counts NUL
+    offset = start + n
+    offset += -(offset - _HEADER) % 8                  # float64 alignment
+    return order, sec + nanosec * 1e-9, frame_id, offset
+
+
+def _doubles(data: bytes, order: str, offset: int, count: int, what: str) -> np.ndarray:
+    if offset + 8 * count > len(data):
+        raise ValueError(f"{what}: {len(data)} bytes, truncated (needs "
+                         f"{offset + 8 * count})")
+    return np.frombuffer(data, np.dtype(order + "f8"), count, offset)
+
+
+def _deserialized(data: bytes, msg_type, what: str):
+    """Another encapsulation than plain CDR: rclpy's deserializer, its error a ValueError."""
+    from rclpy.serialization import deserialize_message
+    try:
+        return deserialize_message(bytes(data), msg_type)
+    except RuntimeError as e:             # rclpy's RMWError: not a valid message
+        raise ValueError(f"{what}: {len(data)} bytes that do not deserialize "
+                         f"({str(e).split(',')[0]})") from None
+
+
+def imu(data: bytes) -> Stamped:
+    """A serialized sensor_msgs/Imu: stamp, frame_id, orientation (w, x, y, z) and
+    linear_acceleration. ValueError (naming the field) if it is malformed."""
+    head = _header(data, "sensor_msgs/Imu")
+    if head is None:
+        from sensor_msgs.msg import Imu
+
+        from .conversions import from_imu
+        msg = _deserialized(data, Imu, "sensor_msgs/Imu")
+        stamp, q, a = from_imu(msg)
+        return Stamped(stamp, msg.header.frame_id, q, a)
+    order, stamp, frame_id, offset = head
+    v = _doubles(data, order, offset, _IMU_DOUBLES, "sensor_msgs/Imu")
+    q = v[_IMU_Q]
+    return Stamped(stamp, frame_id, np.array([q[3], q[0], q[1], q[2]]),
+                   np.array(v[_IMU_ACC]))
+
+
+def pose_stamped(data: bytes) -> Stamped:
+    """A serialized geometry_msgs/PoseStamped: stamp, frame_id, orientation (w, x, y, z)
+    and position. ValueError (naming the field) if it is malformed."""
+    head = _header(data, "geometry_msgs/PoseStamped")
+    if head is None:
+        from geometry_msgs.msg import PoseStamped
+
+        from .conversions import from_pose_stamped
+        msg = _deserialized(data, PoseStamped, "geometry_msgs/PoseStamped")
+        stamp, p, q = from_pose_stamped(msg)
+        return Stamped(stamp, msg.header.frame_id, q, p)
+    order, stamp, frame_id, offset = head
+    v = _doubles(data, order, offset, _POSE_DOUBLES, "geometry_msgs/PoseStamped")
+    q = v[_POSE_Q]
+    return Stamped(stamp, frame_id, np.array([q[3], q[0], q[1], q[2]]),
+                   np.array(v[_POSE_P]))

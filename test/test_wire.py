@@ -1,0 +1,104 @@
+"""``ros.wire`` reads the estimator's inputs from their CDR bytes: checked against rclpy's
+own serializer and deserializer (the middleware's), for every frame_id length (each
+padding before the first float64), odd values, both byte orders and bad bytes."""
+
+import struct
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from sensor_msgs.msg import Imu  # noqa: E402
+
+from fusion_poser_ros.ros import conversions as cv  # noqa: E402
+from fusion_poser_ros.ros import wire  # noqa: E402
+
+
+def imu_message(rng, frame_id: str) -> Imu:
+    q = rng.normal(size=4)
+    msg = cv.imu_message(float(rng.uniform(0, 2e9)), frame_id, q, rng.normal(size=3) * 20,
+                         angular_velocity=rng.normal(size=3), orientation_variance=1e-4,
+                         acceleration_variance=rng.normal(size=9).tolist())
+    return msg
+
+
+def same(a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(np.array_equal(a, b, equal_nan=True))
+
+
+@pytest.mark.parametrize("n", range(0, 18))
+def test_imu_as_rclpy_reads_it_for_every_padding(n):
+    rng = np.random.default_rng(n)
+    frame_id = "abcdefghijklmnopq"[:n]
+    msg = imu_message(rng, frame_id)
+    got = wire.imu(serialize_message(msg))
+    stamp, q, a = cv.from_imu(msg)
+    assert got.stamp == stamp and got.frame_id == frame_id
+    assert same(got.quaternion, q) and same(got.vector, a)
+
+
+@pytest.mark.parametrize("n", [0, 3, 8, 11])
+def test_pose_stamped_as_rclpy_reads_it(n):
+    rng = np.random.default_rng(100 + n)
+    frame_id = "tracking_frame"[:n]
+    msg = cv.pose_stamped(12.25, frame_id, rng.normal(size=3), rng.normal(size=4))
+    got = wire.pose_stamped(serialize_message(msg))
+    stamp, p, q = cv.from_pose_stamped(msg)
+    assert got.stamp == stamp and got.frame_id == frame_id
+    assert same(got.quaternion, q) and same(got.vector, p)
+
+
+def test_nan_inf_and_unicode_pass_through_for_the_estimator_to_judge():
+    msg = Imu()
+    msg.header.frame_id = "imu_\u00e9"          # two UTF-8 bytes
+    msg.orientation.x, msg.orientation.w = float("nan"), float("inf")
+    msg.linear_acceleration.z = -0.0
+    got = wire.imu(serialize_message(msg))
+    assert got.frame_id == "imu_\u00e9"
+    assert np.isnan(got.quaternion[1]) and np.isinf(got.quaternion[0])
+    assert got.vector[2] == 0.0 and np.signbit(got.vector[2])
+
+
+def big_endian(data: bytes, doubles: int) -> bytes:
+    """The same message in big-endian plain CDR (encapsulation 0x0000)."""
+    sec, nanosec, n = struct.unpack_from("<iII", data, 4)
+    start = 16 + n
+    offset = start + (-(start - 4) % 8)
+    values = struct.unpack_from(f"<{doubles}d", data, offset)
+    return (b"\x00\x00\x00\x00" + struct.pack(">iII", sec, nanosec, n) + data[16:offset]
+            + struct.pack(f">{doubles}d", *values))
+
+
+def test_big_endian_reads_as_rclpy_reads_it():
+    msg = imu_message(np.random.default_rng(7), "imu_pelvis")
+    data = big_endian(serialize_message(msg), 37)
+    ref = deserialize_message(data, Imu)         # the middleware takes it too
+    got = wire.imu(data)
+    stamp, q, a = cv.from_imu(ref)
+    assert got.stamp == stamp and got.frame_id == "imu_pelvis"
+    assert same(got.quaternion, q) and same(got.vector, a)
+
+
+def test_other_encapsulations_go_to_rclpy():
+    msg = cv.pose_stamped(3.5, "tracking", [1, 2, 3], [1, 0, 0, 0])
+    data = b"\x00\x07" + serialize_message(msg)[2:]   # not plain CDR: rclpy decides
+    got = wire.pose_stamped(data)
+    assert got.frame_id == "tracking" and got.stamp == 3.5
+
+
+@pytest.mark.parametrize("cut", [0, 1, 10, 20, 40, 323])
+def test_bytes_cut_short_are_a_value_error_naming_the_type(cut):
+    data = serialize_message(imu_message(np.random.default_rng(1), "imu_head"))
+    assert len(data) == 324            # 4 + 12 + 9 ("imu_head" and NUL) + 3 + 37 * 8
+    with pytest.raises(ValueError, match="sensor_msgs/Imu"):
+        wire.imu(data[:cut])
+
+
+def test_a_frame_id_longer_than_the_message_is_refused():
+    data = bytearray(serialize_message(cv.pose_stamped(1.0, "t", [0, 0, 0], [1, 0, 0, 0])))
+    struct.pack_into("<I", data, 12, 10_000)
+    with pytest.raises(ValueError, match="frame_id length 10000"):
+        wire.pose_stamped(bytes(data))
