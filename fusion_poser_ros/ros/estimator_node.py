@@ -10,9 +10,10 @@ the shipped URDF), ``markers`` (visualization_msgs/MarkerArray), ``sensor_status
 Services ``~/calibrate`` and ``~/reset_heading`` (std_srvs/Trigger). A successful
 calibration is saved per user (``calibration_dir``/``user``.json) and reloaded on restart.
 
-Inputs (``input_poll_period_s`` > 0, the default) are taken by a thread of the node from a
-second node, ``<name>_inputs``, that no executor waits on: every queued sample at once, in
-stamp order. A sample that waited over ``max_queue_delay_s`` completes its frame without
+Inputs (``input_poll_period_s`` > 0, the default) are taken by a thread (one per process,
+``InputPoller``, whatever the number of bodies) from a second node per body,
+``<name>_inputs``, that no executor waits on: every queued sample at once, in stamp order,
+read from its CDR bytes (``wire``). A sample that waited over ``max_queue_delay_s`` completes its frame without
 a pose (a busy machine: the node catches up instead of publishing stale poses).
 
 Parameters (all declared; an unknown one is refused at start with its name): see
@@ -100,8 +101,44 @@ def default_calibration_dir() -> Path:
     return Path(home) / "fusion_poser_ros" / "calibrations"
 
 
+class InputPoller:
+    """One thread taking the queued inputs of every estimator node of a process, each
+    ``period`` s. Several bodies in one process share it: a thread per body woke as often
+    and fought the others for the GIL at every wake-up."""
+
+    def __init__(self):
+        self.period = math.inf
+        self.nodes: list[EstimatorNode] = []
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def add(self, node: EstimatorNode) -> None:
+        self.nodes.append(node)
+        self.period = min(self.period, node.poll_period)
+
+    def start(self) -> None:
+        if self.nodes and self._thread is None:
+            self._thread = threading.Thread(target=self._run, daemon=True,
+                                            name="estimator_inputs")
+            self._thread.start()
+
+    def _run(self) -> None:
+        while self.nodes and not self._stop.wait(self.period):
+            for node in list(self.nodes):
+                if not node.poll_once():
+                    self.nodes.remove(node)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+
+
 class EstimatorNode(Node):
     def __init__(self, **kwargs):
+        """``poller``: an ``InputPoller`` shared with other nodes of the process, started
+        by the caller once all are built (default: one of its own, started here)."""
+        poller: InputPoller | None = kwargs.pop("poller", None)
         cli_args = list(kwargs.get("cli_args") or [])   # its remaps reach the inputs node
         super().__init__(kwargs.pop("node_name", "estimator"), **kwargs)
         p = declare_checked(self, PARAMETERS)
@@ -221,12 +258,13 @@ class EstimatorNode(Node):
                           callback_group=data)
         if p["load_calibration"]:
             self._load_calibration()
-        self._stop_polling = threading.Event()
-        self._poller: threading.Thread | None = None
+        self._poller: InputPoller | None = None
         if self._input_node is not None:
-            self._poller = threading.Thread(target=self._poll_inputs, daemon=True,
-                                            name=f"{self.get_name()}_inputs")
-            self._poller.start()
+            own = poller is None
+            self._poller = InputPoller() if own else poller
+            self._poller.add(self)
+            if own:
+                self._poller.start()
         self.get_logger().info(
             f"body {self.body_id}: model {self.estimator.model_path.name}, "
             f"{len(skeleton.SENSOR_SITES)} IMUs, head tracker from "
@@ -262,23 +300,25 @@ class EstimatorNode(Node):
             push()
             self._publish_outputs(t0)
 
-    def _poll_inputs(self) -> None:
-        while not self._stop_polling.wait(self.poll_period):
+    def poll_once(self) -> bool:
+        """Handle every queued input, then tick; False once input cannot be taken (the
+        context shut down): the poller stops asking this node."""
+        try:
+            batch = self._take_inputs()
+        except Exception as e:  # noqa: BLE001 - the context shut down (Ctrl-C): stop
+            if self.context.ok():
+                self.get_logger().error(f"input thread stopped: {e!r}")
+            return False
+        for *_, handler, sample, info in batch:
             try:
-                batch = self._take_inputs()
-            except Exception as e:  # noqa: BLE001 - the context shut down (Ctrl-C): stop
-                if self.context.ok():
-                    self.get_logger().error(f"input thread stopped: {e!r}")
-                return
-            for *_, handler, sample, info in batch:
-                try:
-                    handler(sample, info)
-                except Exception as e:  # noqa: BLE001 - one bad message must not stop input
-                    self._warn_once(f"input {type(e).__name__}",
-                                    f"an input message could not be handled: {e!r}")
-            # Here, not on a timer: only right after the queues were emptied is a silence
-            # real (between two polls the samples wait in them).
-            self._on_tick()
+                handler(sample, info)
+            except Exception as e:  # noqa: BLE001 - one bad message must not stop input
+                self._warn_once(f"input {type(e).__name__}",
+                                f"an input message could not be handled: {e!r}")
+        # Here, not on a timer: only right after the queues were emptied is a silence
+        # real (between two polls the samples wait in them).
+        self._on_tick()
+        return True
 
     def _take_inputs(self) -> list:
         """Every queued input message, in stamp order (a backlog is not handed over
@@ -306,11 +346,10 @@ class EstimatorNode(Node):
         """Stop taking input (polled mode): nothing is published after this returns but
         what the executor's timers do (diagnostics), e.g. before a recording is closed."""
         # Also called on a node whose constructor failed part way (rclpy cleans it up).
-        stop, poller = getattr(self, "_stop_polling", None), getattr(self, "_poller", None)
-        if stop is not None:
-            stop.set()
-        if poller is not None and poller is not threading.current_thread():
-            poller.join(timeout=2.0)
+        # A shared poller stops for every node of the process: they go down together.
+        poller = getattr(self, "_poller", None)
+        if poller is not None:
+            poller.stop()
 
     def destroy_node(self) -> None:
         self.stop_inputs()
@@ -673,9 +712,12 @@ def serve_bodies(ids: list[str]) -> list[EstimatorNode]:
     """One estimator node per body in this process: namespace /body_<id>, body_id <id>,
     every other parameter from the command line (``-p`` applies to every node). One DDS
     participant and one executor serve them all (a process per body costs its own)."""
-    return [EstimatorNode(namespace="/" + topics.body_name(b),
-                          parameter_overrides=[Parameter("body_id", value=b)])
-            for b in ids]
+    poller = InputPoller()
+    nodes = [EstimatorNode(namespace="/" + topics.body_name(b), poller=poller,
+                           parameter_overrides=[Parameter("body_id", value=b)])
+             for b in ids]
+    poller.start()
+    return nodes
 
 
 def main(argv: list[str] | None = None) -> int:
