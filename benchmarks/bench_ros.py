@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_ros.py [--bodies 1 2 4] [--seconds 12] [--take ID|FILE]
         [--load N] [--config YAML] [--skeleton-tf] [--per-process K ...] [--rigs R]
+        [--param NAME:=VALUE ...]
 
 For each count N: N estimator nodes, each in its own namespace (/body_<i>/..., body id
 i), in processes of --per-process K bodies each (``estimator_node --bodies``; K 1: a
@@ -24,7 +25,8 @@ every BodyPose. Printed per N:
 - poses skipped per body because the node was behind (``max_queue_delay_s``: a sample
   that waited too long in its queue completes its frame without a pose).
 --config: the nodes' estimator settings (default: what ``fusion-poser live`` runs,
-config/live.yaml's estimator_config); --skeleton-tf: TF for every joint too.
+config/live.yaml's estimator_config); --skeleton-tf: TF for every joint too; --param: a
+node parameter for every estimator (e.g. input_poll_period_s:=0.01), repeatable.
 --load N: N bounded CPU-burning processes (fusion_poser_ros.cpu_load) run beside the
 nodes for the whole run, as a game or a planner would on a real machine.
 DDS on loopback only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), a random ROS_DOMAIN_ID.
@@ -132,7 +134,8 @@ def groups(n: int, size: int) -> list[list[str]]:
 
 
 def run(n: int, take: str, seconds: float, env: dict, config: Path,
-        skeleton_tf: bool = False, per_process: int = 1, rigs: int = 1) -> dict:
+        skeleton_tf: bool = False, per_process: int = 1, rigs: int = 1,
+        params: tuple[str, ...] = ()) -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from fusion_poser_ros.msg import BodyPose
@@ -147,7 +150,8 @@ def run(n: int, take: str, seconds: float, env: dict, config: Path,
          "--bodies", ",".join(ids), "--ros-args",
          "-p", "load_calibration:=false", "-p", f"config:={config}",
          "-p", f"publish_skeleton_tf:={'true' if skeleton_tf else 'false'}",
-         "-p", f"calibration_dir:={tmp / 'cal'}"], env=env, cwd=ROOT,
+         "-p", f"calibration_dir:={tmp / 'cal'}",
+         *(a for p in params for a in ("-p", p))], env=env, cwd=ROOT,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         for ids in groups(n, per_process)]
     ctx = rclpy.Context()
@@ -272,6 +276,8 @@ def main() -> int:
                          "is run for every count")
     ap.add_argument("--rigs", type=int, default=1, metavar="R",
                     help="rig processes sharing the bodies' sensors")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="an estimator node parameter, for every node (repeatable)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     config = args.config or live_estimator_config()
@@ -287,7 +293,8 @@ def main() -> int:
     print(f"# {platform.node()} {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPUs; {time.strftime('%Y-%m-%d %H:%M')}; six IMUs at 60 Hz + head "
           f"tracker at 72 Hz per body, {args.seconds:g} s each; {args.load} CPU burner(s); "
-          f"{config.name}{', skeleton TF' if args.skeleton_tf else ''}")
+          f"{config.name}{', skeleton TF' if args.skeleton_tf else ''}"
+          f"{''.join(' -p ' + p for p in args.param)}")
     print("bodies | per process | processing p50 / p99 ms | age - lookahead p50 / p99 ms | "
           "poses/s (min) | skipped per body | CPU per body | rig CPU | rig late p50 / p99 ms")
     from fusion_poser_ros.cpu_load import CpuLoad
@@ -295,7 +302,8 @@ def main() -> int:
     rows = []
     for n, k in [(n, k) for n in args.bodies for k in args.per_process if k <= n or k == 1]:
         with CpuLoad(args.load):
-            r = run(n, take, args.seconds, env, config, args.skeleton_tf, k, args.rigs)
+            r = run(n, take, args.seconds, env, config, args.skeleton_tf, k, args.rigs,
+                    tuple(args.param))
         r["load_processes"] = args.load
         rows.append(r)
         a50, a99 = r["age_minus_lookahead_p50_ms"], r["age_minus_lookahead_p99_ms"]
