@@ -102,3 +102,35 @@ def test_a_frame_id_longer_than_the_message_is_refused():
     struct.pack_into("<I", data, 12, 10_000)
     with pytest.raises(ValueError, match="frame_id length 10000"):
         wire.pose_stamped(bytes(data))
+
+
+def estimates():
+    """Poses as the estimator outputs them: with a body, without, odd reasons."""
+    from fusion_poser_ros.runtime.estimates import PoseEstimate, State
+
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(21, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    yield PoseEstimate(stamp=1765987654.123456789, frame=5, state=State.TRACKING, reason="",
+                       positions=rng.normal(size=(21, 3)), orientations=q,
+                       root_velocity=rng.normal(size=3), latency_ms=23.25)
+    for n in range(4):          # every alignment of the strings before the arrays
+        yield PoseEstimate(stamp=12.5 + n, frame=n, state=State.DEGRADED,
+                           reason="imu/left_wrist/data stale 0.42 s \u00e9"[:30 + n],
+                           positions=rng.normal(size=(21, 3)), orientations=q,
+                           root_velocity=np.zeros(3), latency_ms=1e-3)
+    yield PoseEstimate(stamp=0.0, frame=0, state=State.LOST, reason="no sample for 1.2 s")
+    yield PoseEstimate(stamp=3.0, frame=90, state=State.WAITING, reason="")
+
+
+@pytest.mark.parametrize("body_id", ["1", "left_player"])
+def test_body_pose_bytes_are_the_message_conversions_builds(body_id):
+    from fusion_poser_ros.msg import BodyPose
+
+    for e in estimates():
+        ref = cv.body_pose_message(e, body_id, "tracking")
+        # as a subscriber gets it: through the middleware's own bytes (latency_ms float32)
+        ref = deserialize_message(serialize_message(ref), BodyPose)
+        got = deserialize_message(wire.body_pose(e, body_id, "tracking"), BodyPose)
+        assert got == ref, e.state
+        assert len(got.positions) == (21 if e.has_pose else 0)

@@ -463,7 +463,7 @@ class EstimatorNode(Node):
         stamp = out.stamp
         if stamp < 0:
             return                                  # before the stamps' epoch: no ROS time
-        self.pub_pose.publish(cv.body_pose_message(out, self.body_id, self.frame))
+        self.pub_pose.publish(wire.body_pose(out, self.body_id, self.frame))
         self.published += 1
         if not out.has_pose:
             if self.with_markers and self.last_pose is not None and out.state == State.LOST:

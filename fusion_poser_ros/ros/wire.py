@@ -1,10 +1,11 @@
-"""The estimator's input messages read straight from their serialized (CDR) form.
+"""The estimator's messages in their serialized (CDR) form: inputs read, BodyPose written.
 
 Six IMUs at 60 Hz and a head tracker at 72 Hz are ~430 messages a second per body. rclpy
 builds a Python object per message (its constructor checks every field in Python), and
 that cost more of the input thread than the estimator's own per-sample work
 (docs/ros.md, "Cheap per body"). The subscriptions take the raw bytes instead, and this
-module reads the few fields the estimator uses with one ``numpy.frombuffer``.
+module reads the few fields the estimator uses with one ``numpy.frombuffer``; BodyPose
+(21 joints) goes out as bytes written here for the same reason.
 
 Plain CDR (XCDR1, what rmw_fastrtps and rmw_cyclonedds put on the wire for ROS 2 types):
 a 4-byte encapsulation header (0x00 0x01 little endian, 0x00 0x00 big endian), then the
@@ -14,6 +15,7 @@ encapsulation is handed to rclpy's own deserializer, so nothing valid is refused
 
 from __future__ import annotations
 
+import functools
 import struct
 from typing import NamedTuple
 
@@ -107,3 +109,71 @@ def pose_stamped(data: bytes) -> Stamped:
     q = v[_POSE_Q]
     return Stamped(stamp, frame_id, np.array([q[3], q[0], q[1], q[2]]),
                    np.array(v[_POSE_P]))
+
+
+# --------------------------------------------------------------------------- BodyPose out
+
+
+class _Writer:
+    """Plain CDR, little endian, the way the middleware writes it (fields aligned to their
+    size from the end of the encapsulation header)."""
+
+    def __init__(self):
+        self.buf = bytearray(b"\x00\x01\x00\x00")
+
+    def align(self, n: int) -> None:
+        self.buf += bytes(-(len(self.buf) - _HEADER) % n)
+
+    def pack(self, fmt: str, *values) -> None:
+        self.align(struct.calcsize(fmt[1]))
+        self.buf += struct.pack(fmt, *values)
+
+    def string(self, text: str) -> None:
+        data = text.encode("utf-8")
+        self.pack("<I", len(data) + 1)
+        self.buf += data + b"\x00"
+
+    def doubles(self, values: np.ndarray) -> None:
+        self.align(8)
+        self.buf += np.ascontiguousarray(values, dtype="<f8").tobytes()
+
+
+@functools.cache
+def _joint_names() -> bytes:
+    """BodyPose.joint_names' bytes after its count, which is 4-aligned (as each string)."""
+    from .. import skeleton
+
+    w = _Writer()
+    for n in skeleton.JOINTS:
+        w.string(n)
+    return bytes(w.buf[_HEADER:])
+
+
+def body_pose(estimate, body_id: str, frame_id: str) -> bytes:
+    """fusion_poser_ros/BodyPose of a ``runtime.PoseEstimate``, serialized: the same
+    message as ``conversions.body_pose_message`` (a test holds them equal), for 1/15 of
+    its cost (Python message objects are built field by field)."""
+    from .. import skeleton
+    from .conversions import to_time
+
+    t = to_time(estimate.stamp)
+    w = _Writer()
+    w.pack("<iI", t.sec, t.nanosec)
+    w.string(frame_id)
+    w.string(str(body_id))
+    w.pack("<B", int(estimate.state))
+    w.string(estimate.reason)
+    if estimate.has_pose:
+        n = len(skeleton.JOINTS)
+        w.pack("<I", n)
+        w.buf += _joint_names()
+        w.pack("<I", n)
+        w.doubles(estimate.positions)
+        w.pack("<I", n)
+        w.doubles(np.asarray(estimate.orientations)[:, [1, 2, 3, 0]])   # (x, y, z, w)
+        w.doubles(estimate.root_velocity)
+    else:
+        w.pack("<III", 0, 0, 0)
+        w.doubles(np.zeros(3))
+    w.pack("<f", float(estimate.latency_ms))
+    return bytes(w.buf)
