@@ -636,3 +636,20 @@ def test_sample_table_holds_every_arrived_sample_once_in_stamp_order(streams):
                                                                       again.frame,
                                                                       again.stamp))],
                                       getattr(t, key))
+
+
+def test_nearest_rotation_keeps_rotations_and_projects_the_rest():
+    from fusion_poser_ros.runtime.model_session import nearest_rotation
+
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=(21, 4))
+    m = rot.to_matrix(q / np.linalg.norm(q, axis=1, keepdims=True))
+    m32 = m.astype(np.float32).astype(np.float64)          # as ONNX Runtime hands them over
+    assert nearest_rotation(m32) is m32
+    bent = m + rng.normal(size=m.shape) * 1e-2
+    bent[3] = bent[3] @ np.diag([1.0, 1.0, -1.0])           # a reflection among them
+    r = nearest_rotation(bent)
+    assert np.allclose(np.einsum("...ji,...jk->...ik", r, r), np.eye(3), atol=1e-12)
+    assert (np.linalg.det(r) > 0).all()
+    others = np.r_[0:3, 4:21]
+    assert np.abs(r[others] - m[others]).max() < 0.05        # the nearest, not any rotation

@@ -13,8 +13,9 @@ calibration is saved per user (``calibration_dir``/``user``.json) and reloaded o
 Inputs (``input_poll_period_s`` > 0, the default) are taken by a thread (one per process,
 ``InputPoller``, whatever the number of bodies) from a second node per body,
 ``<name>_inputs``, that no executor waits on: every queued sample at once, in stamp order,
-read from its CDR bytes (``wire``). A sample that waited over ``max_queue_delay_s`` completes its frame without
-a pose (a busy machine: the node catches up instead of publishing stale poses).
+read from its CDR bytes (``wire``). A sample that waited over ``max_queue_delay_s``
+completes its frame without a pose (a busy machine: the node catches up instead of
+publishing stale poses). BodyPose goes out as bytes too (``wire.body_pose``).
 
 Parameters (all declared; an unknown one is refused at start with its name): see
 ``PARAMETERS``.

@@ -121,8 +121,18 @@ def open_session(path: Path | str, threads: int = 1):
                                 providers=["CPUExecutionProvider"])
 
 
+ORTHONORMAL_TOLERANCE = 1e-5     # float32 Gram-Schmidt (the 6D heads) is within ~1e-7
+
+
 def nearest_rotation(m: np.ndarray) -> np.ndarray:
-    """Project (..., 3, 3) matrices onto the nearest rotations (SVD, det +1)."""
+    """Project (..., 3, 3) matrices onto the nearest rotations (SVD, det +1).
+
+    Matrices that already are rotations to float32 rounding (what the 6D heads output) are
+    returned as they are: the check costs a tenth of the SVD, which is for the rest."""
+    gram = np.einsum("...ji,...jk->...ik", m, m)
+    if (np.abs(gram - np.eye(3)).max(initial=0.0) < ORTHONORMAL_TOLERANCE
+            and (np.linalg.det(m) > 0).all()):
+        return m
     u, _, vt = np.linalg.svd(m)
     d = np.sign(np.linalg.det(u @ vt))
     u[..., :, 2] *= np.where(d == 0, 1.0, d)[..., None]
