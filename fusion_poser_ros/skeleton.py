@@ -71,6 +71,12 @@ MAIN_CHILD: dict[str, str] = {
 SENSOR_SITES: tuple[str, ...] = (
     "head", "pelvis", "left_wrist", "right_wrist", "left_leg", "right_leg",
 )
+# The bone each site's IMU is strapped to (config/synth.yaml sites.<site>.bone; the
+# estimator's rig check holds the two equal).
+SITE_BONES: dict[str, str] = {
+    "head": "Head", "pelvis": "Hips", "left_wrist": "LeftHand", "right_wrist": "RightHand",
+    "left_leg": "LeftLeg", "right_leg": "RightLeg",
+}
 
 
 def children(joint: int) -> list[int]:

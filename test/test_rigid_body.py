@@ -211,3 +211,36 @@ def test_network_mode_is_the_raw_prediction(outputs, data):
     fit_lengths = np.stack([np.linalg.norm(bone_vectors(o.body_orientations, o.body_positions),
                                            axis=-1) for o in out])
     assert fit_lengths.std(axis=0).max() < 1e-9
+
+
+def test_measured_bones_take_their_imus_orientation_and_stay_rigid(data):
+    """``skeleton.measured``: those bones are the IMU's calibrated orientation of the pose's
+    own frame (the model's input at offset 0), the rest as fitted, and the pose is still
+    FK through the user's bones."""
+    s = load_estimator_settings()
+    sites = ["left_wrist", "left_leg", "right_leg"]
+    est = Estimator(s.replaced(skeleton=dataclasses.replace(s.skeleton, measured=sites)))
+    est.keep_inputs = True
+    ref = sources.classify(str(data / "cmu.tar.xz"), "cmu/bvh_mb2/02/02_01.bvh")
+    take = sources.load_take(ref)
+    streams = synthesize(take, load_settings(), "realistic", noise.rng_for(0, take.take_id))
+    out = [o for o in samples.run(est, samples.from_streams(streams), "first", "")
+           if o.has_pose][::5]
+    assert len(out) > 10
+    now = list(s.window_offsets).index(0)
+    for o in out:
+        for site in sites:
+            k = skeleton.SENSOR_SITES.index(site)
+            q_in = rot.canonical(o.window[now, 1 + 7 * k:5 + 7 * k])
+            bone = skeleton.JOINT_INDEX[skeleton.SITE_BONES[site]]
+            np.testing.assert_allclose(o.body_orientations[bone], q_in, atol=1e-12)
+        np.testing.assert_allclose(bone_vectors(o.body_orientations, o.body_positions),
+                                   est.bones[1:], atol=1e-9)
+
+
+def test_unknown_measured_site_is_refused(tmp_path):
+    bad = tmp_path / "estimator.yaml"
+    bad.write_text(f"extends: {load_estimator_settings().source}\n"
+                   "skeleton: {measured: [left_leg, left_knee]}\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"skeleton\.measured.*left_knee"):
+        load_estimator_settings(bad)

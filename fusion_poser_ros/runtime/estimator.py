@@ -170,6 +170,14 @@ class Estimator:
         self._calib_note = ""
         self._root = RootFilter(self.dt, s.smoothing_alpha)
         self._smooth = PoseFilter(s.output_filter, self.dt)
+        # skeleton.measured: the bones that take their IMU's orientation, and where it is
+        # in a frame's features.
+        self._measured_bones = [skeleton.JOINT_INDEX[skeleton.SITE_BONES[m]]
+                                for m in s.skeleton.measured]
+        self._measured_columns = np.array(
+            [[bf.INPUT_NAMES.index(f"{m}.q{c}") for c in "wxyz"] for m in s.skeleton.measured],
+            dtype=np.int64).reshape(-1, 4)
+        self._kept = frozenset(self._measured_bones)
         self._jump_size = 0.0
         self._timeline_note = ""
         self._state = State.WAITING
@@ -707,7 +715,13 @@ class Estimator:
             return PoseEstimate(stamp=stamp, frame=c, state=State.LOST,
                                 reason="model output not finite")
         q_body, pos = self._smooth.step(c, rot.from_matrix(nearest_rotation(mats)), pos)
-        q_body, pos = rigid_pose(self.settings.skeleton.positions, q_body, pos, self.bones)
+        if self._measured_bones:
+            # The calibrated IMU orientations of frame c, body frame (its model input).
+            f = self._frames[c].features
+            q_body = q_body.copy()
+            q_body[self._measured_bones] = rot.canonical(f[self._measured_columns])
+        q_body, pos = rigid_pose(self.settings.skeleton.positions, q_body, pos, self.bones,
+                                 self._kept)
         # Eq. 10 with the published skeleton's head, so that the body's head is where the
         # head tracker is (a VR user's view, a teleop head target). With P1's head instead
         # the root (hips) was 0.5 cm better on validation but the head 10 cm off the tracker.

@@ -20,6 +20,8 @@ the user's fixed bones, so every published form is the same skeleton:
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .. import rotations as rot
@@ -126,8 +128,15 @@ def fk_positions(orientations: np.ndarray, bones: np.ndarray, hips: np.ndarray) 
     return np.asarray(hips, dtype=np.float64)[..., None, :] + _sum_offsets(d)
 
 
+@functools.cache
+def _fit_stages(kept: frozenset[int]) -> list:
+    """``_STAGES`` without the joints in ``kept`` (their orientations are measured)."""
+    return _stages([j for j in FIT_JOINTS if j not in kept])
+
+
 def fit_to_positions(orientations: np.ndarray, positions: np.ndarray, bones: np.ndarray,
-                     every_bone: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                     every_bone: bool = False, kept: frozenset[int] = frozenset()
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """(orientations, positions) of the rigid skeleton nearest P1 in bone direction.
 
     orientations: (..., 21, 4) P2's global orientations; positions: (..., 21, 3) P1's.
@@ -136,7 +145,8 @@ def fit_to_positions(orientations: np.ndarray, positions: np.ndarray, bones: np.
     takes its bone (``bones`` of the main child, rotated by the joint's orientation) onto
     the direction from the joint's fitted position to P1's main child; children are placed
     through the turned orientation. A bone whose target is too short (or exactly
-    opposite) keeps P2's direction.
+    opposite) keeps P2's direction. Joints in ``kept`` are never turned (a bone whose IMU
+    measures its orientation: ``skeleton.measured``).
     """
     q = np.array(orientations, dtype=np.float64)
     p1 = np.asarray(positions, dtype=np.float64)
@@ -144,8 +154,8 @@ def fit_to_positions(orientations: np.ndarray, positions: np.ndarray, bones: np.
     hips = p1[..., :1, :]
     d = rot.rotate(q[..., _PARENT, :], bones[1:])    # offsets, as in fk_positions
     out = hips + _sum_offsets(d)
-    for turned, main, main_row, kids, kid_row, parents in (_ALL_STAGES if every_bone
-                                                           else _STAGES):
+    stages = _ALL_STAGES if every_bone else (_fit_stages(kept) if kept else _STAGES)
+    for turned, main, main_row, kids, kid_row, parents in stages:
         # d[main_row] is the turned joint's bone as P2 (and earlier stages) have it.
         turn = _turn_between(d[..., main_row, :], p1[..., main, :] - out[..., turned, :])
         q[..., turned, :] = rot.multiply(turn, q[..., turned, :])
@@ -155,13 +165,14 @@ def fit_to_positions(orientations: np.ndarray, positions: np.ndarray, bones: np.
 
 
 def rigid_pose(mode: str, orientations: np.ndarray, positions: np.ndarray,
-               bones: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+               bones: np.ndarray | None, kept: frozenset[int] = frozenset()
+               ) -> tuple[np.ndarray, np.ndarray]:
     """(orientations, positions) for ``mode`` (SKELETON_MODES); ``network`` or no bones
-    returns the inputs unchanged."""
+    returns the inputs unchanged. ``kept``: joints ``fit`` does not turn."""
     if mode == "network" or bones is None:
         return orientations, positions
     if mode == "fk":
         return orientations, fk_positions(orientations, bones, positions[..., 0, :])
     if mode == "fit":
-        return fit_to_positions(orientations, positions, bones)
+        return fit_to_positions(orientations, positions, bones, kept=kept)
     raise ValueError(f"unknown skeleton mode {mode!r} (expected one of {SKELETON_MODES})")

@@ -113,6 +113,10 @@ class SkeletonSettings:
     # The user's measured bones: YAML joint -> [x, y, z] (body_model.load_bone_offsets),
     # relative to this file's folder; overrides ``bones``.
     bones_file: str | None = None
+    # Sites whose bone takes the IMU's own calibrated orientation instead of P2's (and is
+    # then not turned towards P1): [] none, e.g. [left_leg, right_leg]. docs/results.md
+    # measures it.
+    measured: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -221,6 +225,10 @@ class EstimatorSettings:
         if self.skeleton.positions not in SKELETON_MODES:
             raise err(f"{where}.skeleton.positions: expected one of {SKELETON_MODES}, "
                       f"got {self.skeleton.positions!r}")
+        unknown = sorted(set(self.skeleton.measured) - set(skeleton.SENSOR_SITES))
+        if unknown or len(set(self.skeleton.measured)) != len(self.skeleton.measured):
+            raise err(f"{where}.skeleton.measured: distinct sites of "
+                      f"{', '.join(skeleton.SENSOR_SITES)}, got {self.skeleton.measured}")
         if self.skeleton.bones not in BONE_SOURCES:
             raise err(f"{where}.skeleton.bones: expected one of {BONE_SOURCES}, "
                       f"got {self.skeleton.bones!r}")
@@ -249,6 +257,9 @@ def rig_mismatches(settings: EstimatorSettings, synth) -> list[str]:
         a, b = settings.sites[name].mounting_deg, synth.sites[name].mounting_deg
         if not np.allclose(a, b):
             out.append(f"sites.{name}.mounting_deg {a} vs synth {b}")
+        if synth.sites[name].bone != skeleton.SITE_BONES[name]:
+            out.append(f"sites.{name}: the estimator's IMU is on {skeleton.SITE_BONES[name]}, "
+                       f"synth's on {synth.sites[name].bone}")
     trk = synth.tracker
     if trk.along or not np.allclose(settings.tracker.offset_m, trk.offset_m):
         out.append(f"tracker.offset_m {settings.tracker.offset_m} vs synth {trk.offset_m}"
