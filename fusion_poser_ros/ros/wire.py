@@ -23,11 +23,6 @@ import numpy as np
 
 _ENDIAN = {b"\x00\x01": "<", b"\x00\x00": ">"}   # plain CDR little / big endian
 _HEADER = 4                                          # the encapsulation header
-# sensor_msgs/Imu after its std_msgs/Header: orientation (4), orientation_covariance (9),
-# angular_velocity (3) and its covariance (9), linear_acceleration (3) and its covariance
-# (9), all float64; geometry_msgs/PoseStamped: position (3), orientation (4).
-_IMU_DOUBLES, _IMU_Q, _IMU_ACC = 37, slice(0, 4), slice(25, 28)
-_POSE_DOUBLES, _POSE_P, _POSE_Q = 7, slice(0, 3), slice(3, 7)
 
 
 class Stamped(NamedTuple):
@@ -75,40 +70,45 @@ def _deserialized(data: bytes, msg_type, what: str):
                          f"({str(e).split(',')[0]})") from None
 
 
+def _read(data: bytes, what: str, count: int, q_at: int, v_at: int, fallback) -> Stamped:
+    """A message of ``count`` float64 after its header, the quaternion (x, y, z, w) at
+    ``q_at`` and the vector at ``v_at``; ``fallback()`` for another encapsulation."""
+    head = _header(data, what)
+    if head is None:
+        return fallback()
+    order, stamp, frame_id, offset = head
+    v = _doubles(data, order, offset, count, what)
+    q = v[q_at:q_at + 4]
+    return Stamped(stamp, frame_id, np.array([q[3], q[0], q[1], q[2]]),
+                   np.array(v[v_at:v_at + 3]))
+
+
 def imu(data: bytes) -> Stamped:
     """A serialized sensor_msgs/Imu: stamp, frame_id, orientation (w, x, y, z) and
     linear_acceleration. ValueError (naming the field) if it is malformed."""
-    head = _header(data, "sensor_msgs/Imu")
-    if head is None:
+    def by_rclpy() -> Stamped:
         from sensor_msgs.msg import Imu
 
         from .conversions import from_imu
         msg = _deserialized(data, Imu, "sensor_msgs/Imu")
         stamp, q, a = from_imu(msg)
         return Stamped(stamp, msg.header.frame_id, q, a)
-    order, stamp, frame_id, offset = head
-    v = _doubles(data, order, offset, _IMU_DOUBLES, "sensor_msgs/Imu")
-    q = v[_IMU_Q]
-    return Stamped(stamp, frame_id, np.array([q[3], q[0], q[1], q[2]]),
-                   np.array(v[_IMU_ACC]))
+    # orientation (4), orientation_covariance (9), angular_velocity (3) and its covariance
+    # (9), linear_acceleration (3) and its covariance (9)
+    return _read(data, "sensor_msgs/Imu", 37, 0, 25, by_rclpy)
 
 
 def pose_stamped(data: bytes) -> Stamped:
     """A serialized geometry_msgs/PoseStamped: stamp, frame_id, orientation (w, x, y, z)
     and position. ValueError (naming the field) if it is malformed."""
-    head = _header(data, "geometry_msgs/PoseStamped")
-    if head is None:
+    def by_rclpy() -> Stamped:
         from geometry_msgs.msg import PoseStamped
 
         from .conversions import from_pose_stamped
         msg = _deserialized(data, PoseStamped, "geometry_msgs/PoseStamped")
         stamp, p, q = from_pose_stamped(msg)
         return Stamped(stamp, msg.header.frame_id, q, p)
-    order, stamp, frame_id, offset = head
-    v = _doubles(data, order, offset, _POSE_DOUBLES, "geometry_msgs/PoseStamped")
-    q = v[_POSE_Q]
-    return Stamped(stamp, frame_id, np.array([q[3], q[0], q[1], q[2]]),
-                   np.array(v[_POSE_P]))
+    return _read(data, "geometry_msgs/PoseStamped", 7, 3, 0, by_rclpy)   # position, orientation
 
 
 # --------------------------------------------------------------------------- BodyPose out
