@@ -64,6 +64,12 @@ skeleton:
   bones: network                 # without a bone file: the network's reading of the body
                                  # at calibration | standing_height (default body, scaled)
   bones_file: null               # the user's measured bones, YAML joint -> [x, y, z] m
+  # Sites whose bone takes its IMU's calibrated orientation instead of P2's. Head and
+  # hands end a chain, so no position moves: on the validation split the joint angle
+  # error went 13.9 -> 12.5 deg (low poses 27.3 -> 22.2), MPJPE unchanged. The shanks as
+  # well: angle -0.4 deg more but MPJPE +0.7 mm (P1 places the ankles better than the
+  # shin IMU's direction does). docs/results.md, "Measured orientations".
+  measured: [head, left_wrist, right_wrist]
 
 # Causal One Euro filter on the body-frame pose before the skeleton is made rigid
 # (runtime/output_filter.py): cutoff = min_cutoff_hz + beta * speed (m/s, rad/s). On the
