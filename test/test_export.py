@@ -106,3 +106,36 @@ def test_every_variant_exports_with_parity(variant, shards):
     assert sess.get_inputs()[0].shape == ["batch", model.window, 43]
     diff = E.parity(model, blob, ws.inputs[:16].numpy(), ws.standing_height[:16].numpy())
     assert max(diff.values()) <= TOL, diff
+
+
+def test_an_ensemble_is_the_mean_of_its_members(trained, shards, tmp_path):
+    """Two checkpoints -> one ONNX model: positions and velocities their mean, rotations
+    the mean put back on SO(3); each member named in the metadata."""
+    import numpy as np
+
+    second = tmp_path / "run2"
+    T.run(S.DEFAULT_PATH, dict(TINY, data_dir=str(shards), out_dir=str(second), epochs=1,
+                               seed=1), quiet=True)
+    path = tmp_path / "ensemble.onnx"
+    meta = E.export([trained, second / "last.pt"], path)
+    assert [m["seed"] for m in meta["ensemble"]] == [0, 1]
+    assert load_metadata(path)["ensemble"][1]["checkpoint"] == "run2/last.pt"
+    a, _ = T.model_from_checkpoint(trained)
+    b, _ = T.model_from_checkpoint(second / "last.pt")
+    ws = D.load_windows(shards, ["val"], a.window_offsets, "validation")
+    x, h = ws.inputs[:16], ws.standing_height[:16]
+    got = E.onnx_session(path).run(list(E.OUTPUT_NAMES), {
+        "inputs": x.numpy(), "standing_height": h.numpy().reshape(-1, 1)})
+    with torch.no_grad():
+        pa, va, ra = a.eval()(x, h.reshape(-1, 1))
+        pb, vb, rb = b.eval()(x, h.reshape(-1, 1))
+    assert not torch.allclose(pa, pb, atol=1e-3)            # two different networks
+    np.testing.assert_allclose(got[0], ((pa + pb) / 2).numpy(), atol=TOL)
+    np.testing.assert_allclose(got[1], ((va + vb) / 2).numpy(), atol=TOL)
+    r = got[2]
+    np.testing.assert_allclose(np.einsum("...ji,...jk->...ik", r, r),
+                               np.broadcast_to(np.eye(3), r.shape), atol=1e-5)
+    # the first column is the direction of the mean's first column (Gram-Schmidt)
+    mean0 = ((ra + rb) / 2)[..., :, 0].numpy()
+    np.testing.assert_allclose(r[..., :, 0], mean0 / np.linalg.norm(mean0, axis=-1,
+                                                                   keepdims=True), atol=1e-5)

@@ -60,7 +60,9 @@ def cmd_export(args: argparse.Namespace) -> int:
     except ImportError as e:
         raise SystemExit(f"{TORCH_MISSING} ({e})") from None
     meta = export(args.checkpoint, args.out)
-    print(f"wrote {args.out}: variant {meta['variant']}, window {meta['window_offsets']} "
+    members = f" (an ensemble of {len(meta['ensemble'])})" if "ensemble" in meta else ""
+    print(f"wrote {args.out}: variant {meta['variant']}{members}, window "
+          f"{meta['window_offsets']} "
           f"at {meta['rate_hz']:g} Hz (lookahead {meta['lookahead_s'] * 1000:.0f} ms), "
           f"inputs {', '.join(meta['inputs'])}")
     return 0
@@ -91,7 +93,9 @@ def add_train_parser(sub) -> argparse.ArgumentParser:
 
 def add_export_parser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser("export", help="checkpoint -> ONNX model with metadata")
-    p.add_argument("checkpoint", type=Path, help="best.pt or last.pt of a training run")
+    p.add_argument("checkpoint", type=Path, nargs="+",
+                   help="best.pt or last.pt of a training run; several: one model, their "
+                        "mean (an ensemble)")
     p.add_argument("--out", type=Path, default=Path("model.onnx"))
     p.set_defaults(func=cmd_export)
     return p

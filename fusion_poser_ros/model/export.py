@@ -114,6 +114,35 @@ class _Exported(torch.nn.Module):
         return self.model(*args)
 
 
+class Ensemble(torch.nn.Module):
+    """Several trained networks of one window as one: the mean of their positions and
+    root velocities, and of their rotations put back on SO(3) the way the 6D heads make
+    theirs (Gram-Schmidt on the mean's first two columns). The members' independent
+    frame-to-frame noise partly averages out (docs/results.md, "Ensembles")."""
+
+    def __init__(self, members: list[PoseNet]):
+        super().__init__()
+        first = members[0]
+        for m in members[1:]:
+            if (m.window_offsets != first.window_offsets
+                    or m.uses_standing_height != first.uses_standing_height):
+                raise ValueError("ensemble members must share window offsets and the "
+                                 "standing-height input")
+        self.members = torch.nn.ModuleList(members)
+        self.window_offsets = first.window_offsets
+        self.window = first.window
+        self.uses_standing_height = first.uses_standing_height
+
+    def forward(self, *args):
+        from .networks import rotation_6d_to_matrix
+
+        outs = [m(*args) for m in self.members]
+        pos = torch.stack([o[0] for o in outs]).mean(0)
+        vel = torch.stack([o[1] for o in outs]).mean(0)
+        rot = torch.stack([o[2] for o in outs]).mean(0)
+        return pos, vel, rotation_6d_to_matrix(torch.cat([rot[..., :, 0], rot[..., :, 1]], -1))
+
+
 def example_inputs(model: PoseNet, batch: int = 2) -> tuple[torch.Tensor, ...]:
     """Plausible raw inputs (unit quaternions, 1.6 m head) for tracing and benchmarks."""
     g = torch.Generator().manual_seed(0)
@@ -127,7 +156,7 @@ def example_inputs(model: PoseNet, batch: int = 2) -> tuple[torch.Tensor, ...]:
     return (x,)
 
 
-def to_onnx_bytes(model: PoseNet) -> bytes:
+def to_onnx_bytes(model: PoseNet | Ensemble) -> bytes:
     """The model as ONNX (no metadata): TorchScript-based exporter, opset ``OPSET``."""
     model = model.eval()
     args = example_inputs(model)
@@ -142,7 +171,7 @@ def to_onnx_bytes(model: PoseNet) -> bytes:
     return buf.getvalue()
 
 
-def export_model(model: PoseNet, metadata: dict, out_path: str | Path) -> Path:
+def export_model(model: PoseNet | Ensemble, metadata: dict, out_path: str | Path) -> Path:
     """Write ``model`` with ``metadata`` to ``out_path`` atomically; returns the path."""
     import onnx
 
@@ -158,11 +187,22 @@ def export_model(model: PoseNet, metadata: dict, out_path: str | Path) -> Path:
     return write_atomic(out_path, proto.SerializeToString())
 
 
-def export(ckpt: str | Path, out_path: str | Path) -> dict:
-    """Export checkpoint ``ckpt`` to ONNX at ``out_path``; returns the metadata written."""
-    c = load_checkpoint(ckpt)
-    model, _ = model_from_checkpoint(c)
-    meta = build_metadata(model, c)
+def export(ckpt: str | Path | list, out_path: str | Path) -> dict:
+    """Export checkpoint ``ckpt`` (or several: an ``Ensemble`` of them) to ONNX at
+    ``out_path``; returns the metadata written (the first checkpoint's, and with several
+    an ``ensemble`` entry naming each member's run and validation)."""
+    paths = list(ckpt) if isinstance(ckpt, (list, tuple)) else [ckpt]
+    loaded = [load_checkpoint(p) for p in paths]
+    models = [model_from_checkpoint(c)[0] for c in loaded]
+    if len({c["variant"] for c in loaded}) > 1:
+        raise ValueError(f"ensemble members of different variants: "
+                         f"{sorted({c['variant'] for c in loaded})}")
+    model = models[0] if len(models) == 1 else Ensemble(models)
+    meta = build_metadata(models[0], loaded[0])
+    if len(models) > 1:
+        meta["ensemble"] = [{"checkpoint": Path(p).parent.name + "/" + Path(p).name,
+                             "seed": c["config"].get("seed"), "best_val": c.get("best")}
+                            for p, c in zip(paths, loaded, strict=True)]
     export_model(model, meta, out_path)
     return meta
 
