@@ -72,11 +72,10 @@ skeleton:
   measured: [head, left_wrist, right_wrist]
 
 # Causal One Euro filter on the body-frame pose before the skeleton is made rigid
-# (runtime/output_filter.py): cutoff = min_cutoff_hz + beta * speed (m/s, rad/s). On the
-# validation sample (benchmarks/bench_filter.py, docs/results.md) 1.0 / 2.0 takes jitter
-# from 5.4x the truth's to 2.1x for 30 ms of lag and 3.2 % MPJPE; lower min_cutoff_hz is
-# smoother and later, higher beta follows fast motion sooner. Off here (offline
-# evaluation, the demo); on for live use in estimator_low_latency.yaml.
+# (runtime/output_filter.py): cutoff = min_cutoff_hz + beta * speed (m/s, rad/s). Lower
+# min_cutoff_hz is smoother and later, higher beta follows fast motion sooner
+# (benchmarks/bench_filter.py, docs/results.md "Smoothing"). Off here (offline
+# evaluation, the demo); on for live use in estimator_low_latency.yaml, with its setting.
 output_filter:
   enabled: false
   min_cutoff_hz: 1.0

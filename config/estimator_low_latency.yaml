@@ -1,6 +1,9 @@
-# The live estimator: config/estimator.yaml with the low-latency model (no future frames:
-# a pose is out as soon as its own frame is in, instead of 200 ms later) and the output
-# filter on (smooth: 2.1x the truth's jitter instead of 5.4x, for 30 ms). config/live.yaml
+# The live estimator: config/estimator.yaml with the low-latency model (an ensemble of
+# three networks without future frames: a pose is out as soon as its own frame is in,
+# instead of 200 ms later) and the output filter on. Its setting, on 30 validation takes
+# (benchmarks/bench_filter.py; docs/results.md "Smoothing"): jitter 1.9x the truth's
+# instead of 4.4x, 24 ms of added lag, MPJPE +2.5 %; on 30 test takes 2.2x, 27 ms,
+# +1.1 %. config/live.yaml
 # (fusion-poser live, live.launch.py) uses it; the demo and eval take either (--model,
 # --estimator-config). Only what differs is here.
 extends: estimator.yaml
@@ -8,3 +11,5 @@ model: ../models/fusion_poser_low_latency.onnx
 window_offsets: [-15, -10, -7, -4, -2, -1, 0]   # the model's (its metadata must agree)
 output_filter:
   enabled: true
+  min_cutoff_hz: 1.2
+  beta: 3.0
