@@ -56,7 +56,10 @@ def test_a_settings_file_extends_another_naming_only_what_differs(tmp_path):
     assert low.model_path().name == "fusion_poser_low_latency.onnx"
     assert low.sites == base.sites and low.skeleton == base.skeleton
     assert low.output_filter.enabled and not base.output_filter.enabled
-    assert low.output_filter.beta == base.output_filter.beta         # merged key by key
+    assert low.output_filter.d_cutoff_hz == base.output_filter.d_cutoff_hz   # merged key by key
+    many = load_estimator_settings(DEFAULT_PATH.parent / "estimator_many_bodies.yaml")
+    assert many.model_path().name == "fusion_poser_low_latency_single.onnx"   # two levels
+    assert many.window_offsets == low.window_offsets and many.output_filter.enabled
     (tmp_path / "a.yaml").write_text(f"extends: {DEFAULT_PATH}\noutput_filter:\n  beta: 7.0\n")
     a = load_estimator_settings(tmp_path / "a.yaml")
     assert a.output_filter.beta == 7.0

@@ -1,0 +1,12 @@
+# The live estimator for several people on one machine: config/estimator_low_latency.yaml
+# with one low-latency network instead of the ensemble of three (a third of the model's
+# CPU per frame: 8 bodies at full rate on 2 cores, 12 % of a core each when four share a
+# process, docs/ros.md "Cheap per body"), and the filter setting measured for it (1.0 /
+# 2.0: jitter 2.1x the truth's, +30 ms, MPJPE +3.2 % on the validation sample). Less
+# accurate than the ensemble (test source mean 70.4 against 65.9 mm, network as
+# predicted). `fusion-poser live --estimator-config` or the node's `config` parameter.
+extends: estimator_low_latency.yaml
+model: ../models/fusion_poser_low_latency_single.onnx
+output_filter:
+  min_cutoff_hz: 1.0
+  beta: 2.0
