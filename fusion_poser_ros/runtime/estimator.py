@@ -718,6 +718,7 @@ class Estimator:
         if self._measured_bones:
             # The calibrated IMU orientations of frame c, body frame (its model input).
             f = self._frames[c].features
+            assert f is not None                    # computed above for the window
             q_body = q_body.copy()
             q_body[self._measured_bones] = rot.canonical(f[self._measured_columns])
         q_body, pos = rigid_pose(self.settings.skeleton.positions, q_body, pos, self.bones,
