@@ -20,6 +20,12 @@ import struct
 from typing import NamedTuple
 
 import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import Imu
+
+from .. import skeleton
+from .conversions import from_imu, from_pose_stamped, to_time
 
 _ENDIAN = {b"\x00\x01": "<", b"\x00\x00": ">"}   # plain CDR little / big endian
 _HEADER = 4                                          # the encapsulation header
@@ -62,7 +68,6 @@ def _doubles(data: bytes, order: str, offset: int, count: int, what: str) -> np.
 
 def _deserialized(data: bytes, msg_type, what: str):
     """Another encapsulation than plain CDR: rclpy's deserializer, its error a ValueError."""
-    from rclpy.serialization import deserialize_message
     try:
         return deserialize_message(bytes(data), msg_type)
     except RuntimeError as e:             # rclpy's RMWError: not a valid message
@@ -87,9 +92,6 @@ def imu(data: bytes) -> Stamped:
     """A serialized sensor_msgs/Imu: stamp, frame_id, orientation (w, x, y, z) and
     linear_acceleration. ValueError (naming the field) if it is malformed."""
     def by_rclpy() -> Stamped:
-        from sensor_msgs.msg import Imu
-
-        from .conversions import from_imu
         msg = _deserialized(data, Imu, "sensor_msgs/Imu")
         stamp, q, a = from_imu(msg)
         return Stamped(stamp, msg.header.frame_id, q, a)
@@ -102,9 +104,6 @@ def pose_stamped(data: bytes) -> Stamped:
     """A serialized geometry_msgs/PoseStamped: stamp, frame_id, orientation (w, x, y, z)
     and position. ValueError (naming the field) if it is malformed."""
     def by_rclpy() -> Stamped:
-        from geometry_msgs.msg import PoseStamped
-
-        from .conversions import from_pose_stamped
         msg = _deserialized(data, PoseStamped, "geometry_msgs/PoseStamped")
         stamp, p, q = from_pose_stamped(msg)
         return Stamped(stamp, msg.header.frame_id, q, p)
@@ -141,8 +140,6 @@ class _Writer:
 @functools.cache
 def _joint_names() -> bytes:
     """BodyPose.joint_names' bytes after its count, which is 4-aligned (as each string)."""
-    from .. import skeleton
-
     w = _Writer()
     for n in skeleton.JOINTS:
         w.string(n)
@@ -153,9 +150,6 @@ def body_pose(estimate, body_id: str, frame_id: str) -> bytes:
     """fusion_poser_ros/BodyPose of a ``runtime.PoseEstimate``, serialized: the same
     message as ``conversions.body_pose_message`` (a test holds them equal), for 1/15 of
     its cost (Python message objects are built field by field)."""
-    from .. import skeleton
-    from .conversions import to_time
-
     t = to_time(estimate.stamp)
     w = _Writer()
     w.pack("<iI", t.sec, t.nanosec)

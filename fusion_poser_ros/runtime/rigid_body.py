@@ -90,7 +90,6 @@ def _stages(turned_joints) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.
     return out
 
 
-_STAGES = _stages(FIT_JOINTS)
 _ALL_STAGES = _stages(np.arange(skeleton.NUM_JOINTS))
 _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 # (a . b, a x b) from the 9 products a_i b_j (row 3 i + j): one small matmul.
@@ -130,7 +129,8 @@ def fk_positions(orientations: np.ndarray, bones: np.ndarray, hips: np.ndarray) 
 
 @functools.cache
 def _fit_stages(kept: frozenset[int]) -> list:
-    """``_STAGES`` without the joints in ``kept`` (their orientations are measured)."""
+    """The stages of ``FIT_JOINTS`` without the joints in ``kept`` (their orientations are
+    measured), once per set."""
     return _stages([j for j in FIT_JOINTS if j not in kept])
 
 
@@ -154,7 +154,7 @@ def fit_to_positions(orientations: np.ndarray, positions: np.ndarray, bones: np.
     hips = p1[..., :1, :]
     d = rot.rotate(q[..., _PARENT, :], bones[1:])    # offsets, as in fk_positions
     out = hips + _sum_offsets(d)
-    stages = _ALL_STAGES if every_bone else (_fit_stages(kept) if kept else _STAGES)
+    stages = _ALL_STAGES if every_bone else _fit_stages(frozenset(kept))
     for turned, main, main_row, kids, kid_row, parents in stages:
         # d[main_row] is the turned joint's bone as P2 (and earlier stages) have it.
         turn = _turn_between(d[..., main_row, :], p1[..., main, :] - out[..., turned, :])
