@@ -8,8 +8,9 @@ filter off and ``skeleton.positions: network``, keeping the network's raw body-f
 orientations and positions per model frame; then replays those outputs frame by frame
 through ``output_filter.PoseFilter`` and ``rigid_body.rigid_pose`` (the estimator's own
 code, so each setting is exactly what the estimator would publish) for every setting
-``MIN_CUTOFF_HZ/BETA[/D_CUTOFF_HZ]`` (or ``off``; d_cutoff 1 Hz unless given) and
-skeleton mode, and prints per setting:
+``MIN_CUTOFF_HZ/BETA[/D_CUTOFF_HZ[/ORDER]]`` (or ``off``; d_cutoff 1 Hz unless given) and
+skeleton mode (``.../ORDER`` as a fourth value: stages in a row, 1 unless given), and
+prints per setting:
 - MPJPE (mm, 15 joints, body frame) and joint angle error (deg), unweighted mean over
   sources (and per source with --per-source);
 - jitter (m/s^3, mean norm of the third derivative; the truth's alongside);
@@ -121,14 +122,18 @@ def parse_setting(text: str) -> OutputFilterSettings:
         return OutputFilterSettings(enabled=False)
     try:
         values = [float(v) for v in text.split("/")]
-        if len(values) not in (2, 3):
+        if len(values) not in (2, 3, 4) or (len(values) == 4 and values[3] != int(values[3])):
             raise ValueError
     except ValueError:
         raise SystemExit(f"--settings {text!r}: expected off or MIN_CUTOFF_HZ/BETA"
-                         "[/D_CUTOFF_HZ]") from None
-    d_cutoff = values[2] if len(values) == 3 else OutputFilterSettings.d_cutoff_hz
-    return OutputFilterSettings(enabled=True, min_cutoff_hz=values[0], beta=values[1],
-                                d_cutoff_hz=d_cutoff)
+                         "[/D_CUTOFF_HZ[/ORDER]]") from None
+    d_cutoff = values[2] if len(values) >= 3 else OutputFilterSettings.d_cutoff_hz
+    order = int(values[3]) if len(values) == 4 else 1
+    setting = OutputFilterSettings(enabled=True, min_cutoff_hz=values[0], beta=values[1],
+                                   d_cutoff_hz=d_cutoff, order=order)
+    if setting.check("--settings"):
+        raise SystemExit(f"--settings {text!r}: " + "; ".join(setting.check("setting")))
+    return setting
 
 
 def main(argv: list[str] | None = None) -> int:

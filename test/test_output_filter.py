@@ -80,6 +80,32 @@ def test_noise_at_rest_is_smoothed_and_fast_motion_lags_less():
     assert lags[1] < 0.6 * lags[0]
 
 
+def test_two_stages_lag_a_slow_ramp_as_one_and_shake_less():
+    """order 2 at beta 0: two low-passes at twice the cutoff. A ramp's steady lag is the
+    sum of the stages' time constants, 2 / (2 pi 2 fc) = that of one stage at fc; white
+    noise's third difference (what the jitter figure measures) falls further."""
+    one = OutputFilterSettings(min_cutoff_hz=1.0, beta=0.0)
+    two = OutputFilterSettings(min_cutoff_hz=1.0, beta=0.0, order=2)
+    q = [rot.identity((J,))] * 300
+    ramp = 0.2 * DT * np.arange(300)[:, None, None] * np.ones((300, J, 3))
+    lag = {}
+    for name, s in (("one", one), ("two", two)):
+        _, pr = run(PoseFilter(s, DT), q, ramp)
+        lag[name] = (ramp[-1, 0, 0] - pr[-1, 0, 0]) / 0.2             # seconds
+    # Discrete stages: each lags (1 - a) / a frames, a the stage's smoothing factor.
+    for name, fc, n in (("one", 1.0, 1), ("two", 2.0, 2)):
+        a = float(smoothing_factor(fc, DT))
+        assert lag[name] == pytest.approx(n * (1 - a) / a * DT, rel=1e-6)
+    assert lag["two"] == pytest.approx(lag["one"], rel=0.1)
+    rng = np.random.default_rng(2)
+    noisy = rng.normal(scale=0.01, size=(300, J, 3))
+    shake = {}
+    for name, s in (("one", one), ("two", two)):
+        _, po = run(PoseFilter(s, DT), q, noisy)
+        shake[name] = np.abs(np.diff(po[50:], n=3, axis=0)).mean()
+    assert shake["two"] < 0.6 * shake["one"]
+
+
 def test_a_gap_in_frames_starts_again():
     s = OutputFilterSettings(min_cutoff_hz=0.5, beta=0.0)
     f = PoseFilter(s, DT)
@@ -98,4 +124,8 @@ def test_bad_settings_are_refused_naming_the_key(tmp_path):
     bad = tmp_path / "estimator.yaml"
     bad.write_text(text.replace("  min_cutoff_hz: 1.0", "  min_cutoff_hz: 0"), encoding="utf-8")
     with pytest.raises(ConfigError, match=r"estimator\.yaml\.output_filter\.min_cutoff_hz"):
+        load_estimator_settings(bad)
+    bad.write_text(text.replace("  d_cutoff_hz: 1.0", "  d_cutoff_hz: 1.0\n  order: 0"),
+                   encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"estimator\.yaml\.output_filter\.order"):
         load_estimator_settings(bad)
