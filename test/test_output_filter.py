@@ -125,7 +125,7 @@ def test_bad_settings_are_refused_naming_the_key(tmp_path):
     bad.write_text(text.replace("  min_cutoff_hz: 1.0", "  min_cutoff_hz: 0"), encoding="utf-8")
     with pytest.raises(ConfigError, match=r"estimator\.yaml\.output_filter\.min_cutoff_hz"):
         load_estimator_settings(bad)
-    bad.write_text(text.replace("  d_cutoff_hz: 1.0", "  d_cutoff_hz: 1.0\n  order: 0"),
-                   encoding="utf-8")
+    assert "  order: 1 " in text
+    bad.write_text(text.replace("  order: 1 ", "  order: 0 "), encoding="utf-8")
     with pytest.raises(ConfigError, match=r"estimator\.yaml\.output_filter\.order"):
         load_estimator_settings(bad)

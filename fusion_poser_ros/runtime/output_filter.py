@@ -88,20 +88,16 @@ class PoseFilter:
             return q, p
         # The speed is the input's against the first stage's last output (the One Euro
         # derivative); every stage's cutoff follows it.
+        # (angle_between and slerp take q and -q as one rotation: no sign fixing here.)
         a_d = smoothing_factor(self.settings.d_cutoff_hz, self.dt)
-        wq = rot.angle_between(_near(self._q[0], q), q) / self.dt
+        wq = rot.angle_between(self._q[0], q) / self.dt
         wp = np.linalg.norm(p - self._p[0], axis=-1) / self.dt
         self._dq = self._dq + a_d * (wq - self._dq)
         self._dp = self._dp + a_d * (wp - self._dp)
         aq, ap = self._alpha(self._dq), self._alpha(self._dp)[..., None]
         for k in range(stages):
-            q = rot.canonical(rot.slerp(_near(self._q[k], q), q, aq))
+            q = rot.slerp(self._q[k], q, aq)
             p = self._p[k] + ap * (p - self._p[k])
             self._q[k], self._p[k] = q, p
         self._frame = frame
-        return q, p
-
-
-def _near(prev: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``prev`` with each quaternion's sign chosen to lie on ``q``'s side (short slerp)."""
-    return np.where((np.sum(prev * q, axis=-1) < 0)[..., None], -prev, prev)
+        return rot.canonical(q), p
