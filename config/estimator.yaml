@@ -81,4 +81,5 @@ output_filter:
   min_cutoff_hz: 1.0
   beta: 2.0
   d_cutoff_hz: 1.0
+  order: 1                       # stages in a row, each at order x the cutoff (same lag, less shake)
 threads: 1                       # ONNX Runtime intra-op threads (0: its default)

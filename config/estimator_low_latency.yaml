@@ -1,9 +1,9 @@
 # The live estimator: config/estimator.yaml with the low-latency model (an ensemble of
 # three networks without future frames: a pose is out as soon as its own frame is in,
-# instead of 200 ms later) and the output filter on. Its setting, on 30 validation takes
-# (benchmarks/bench_filter.py; docs/results.md "Smoothing"): jitter 1.9x the truth's
-# instead of 4.4x, 24 ms of added lag, MPJPE +2.5 %; on 30 test takes 2.2x, 27 ms,
-# +1.1 %. config/live.yaml
+# instead of 200 ms later) and the output filter on: three One Euro stages in a row. Its
+# setting, on 30 validation takes (benchmarks/bench_filter.py; docs/results.md
+# "Smoothing"): jitter 1.7x the truth's instead of 4.4x, 25 ms of added lag, MPJPE
+# +2.8 %; on 30 test takes 2.0x, 28 ms, +1.2 %. config/live.yaml
 # (fusion-poser live, live.launch.py) uses it; the demo and eval take either (--model,
 # --estimator-config). Only what differs is here.
 extends: estimator.yaml
@@ -12,4 +12,5 @@ window_offsets: [-15, -10, -7, -4, -2, -1, 0]   # the model's (its metadata must
 output_filter:
   enabled: true
   min_cutoff_hz: 1.2
-  beta: 3.0
+  beta: 4.0
+  order: 3
