@@ -89,10 +89,12 @@ print(m["variant"], m["window_offsets"][-1], sorted(m["inputs"]))
 
 
 @pytest.mark.parametrize("variant", ["fc", "conv_rnn", "birnn", "only_current", "non_head",
-                                     "non_acc", "dip", "low_latency"])
+                                     "non_acc", "dip", "low_latency",
+                                     "fusion_poser+p2_reads_p1_features"])
 def test_every_variant_exports_with_parity(variant, shards):
+    variant, _, flag = variant.partition("+")
     small = S.ModelSettings(convlstm_channels=4, rnn_hidden=16, rnn_layers=2, p2_hidden=16,
-                            fc_hidden=32, head_hidden=32)
+                            fc_hidden=32, head_hidden=32, p2_reads_p1_features=bool(flag))
     settings = S.TrainSettings(variant=variant, model=small)
     torch.manual_seed(0)
     model = build_model(settings, [-15, -10, -7, -4, -2, -1, 0, 2, 4, 6]).eval()

@@ -73,6 +73,24 @@ def test_low_latency_lookahead_and_ablation_inputs():
     assert not dip.uses_standing_height
 
 
+def test_p2_reads_p1_features_only_when_asked():
+    """With P2's weights on its paper inputs (positions, orientations, head height) zeroed,
+    the rotations no longer depend on the input, unless P2 also reads P1's features."""
+    import dataclasses
+    for flag in (False, True):
+        small = dataclasses.replace(SMALL, p2_reads_p1_features=flag)
+        torch.manual_seed(0)
+        m = build_model(S.TrainSettings(variant="fusion_poser", model=small), STORED).eval()
+        n_paper = 20 * 3 + 6 * 4 + 1
+        assert m.p2_rnn.input_size == n_paper + (2 * small.rnn_hidden if flag else 0)
+        with torch.no_grad():
+            m.p2_rnn.weight_ih_l0[:, :n_paper] = 0.0
+            a = m(*_args(m, 3))[2]
+            x = _raw_inputs(3, m.window, seed=1)
+            b = m(x, torch.full((3, 1), 1.6))[2]
+        assert torch.allclose(a, b) != flag, flag
+
+
 def test_normalization_lives_in_the_model():
     m = build_model(S.TrainSettings(model=SMALL), STORED).eval()
     args = _args(m, 4)

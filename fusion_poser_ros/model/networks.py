@@ -25,6 +25,7 @@ Structure of the default variant:
   origin of T(t)) and v_xz.
 - P2: an LSTM runs over the window with, per frame, P1's positions of the current frame,
   that frame's six IMU quaternions and head height; its last output gives 21 rotations.
+  With ``model.p2_reads_p1_features`` P2 also reads P1's biLSTM output at each frame.
 """
 
 from __future__ import annotations
@@ -171,8 +172,11 @@ class PoseNet(nn.Module):
                                dropout=m.dropout if m.rnn_layers > 1 else 0.0)
             self.p1_head = _mlp(2 * m.rnn_hidden, m.head_hidden, n_p1_out, m.dropout)
 
+        # P1's features reach P2 only from a recurrent P1 (the fc variant has none).
+        self.p2_reads_p1 = bool(m.p2_reads_p1_features and spec.p2 and spec.encoder != "fc")
         if spec.p2:
-            self.p2_rnn = nn.LSTM(n_pos + NUM_IMUS * 4 + n_head, m.p2_hidden, batch_first=True)
+            n_p2_in = n_pos + NUM_IMUS * 4 + n_head + (2 * m.rnn_hidden if self.p2_reads_p1 else 0)
+            self.p2_rnn = nn.LSTM(n_p2_in, m.p2_hidden, batch_first=True)
             self.p2_head = _mlp(m.p2_hidden, m.head_hidden, NUM_JOINTS * 6, m.dropout)
             _identity_rotation_head(self.p2_head[-1])
         else:
@@ -210,6 +214,7 @@ class PoseNet(nn.Module):
         imu_flat = imu.flatten(2)
         frame = torch.cat([head, imu_flat], dim=-1) if spec.use_head else imu_flat
 
+        out = None
         if spec.encoder == "fc":
             p1 = self.p1_head(frame.flatten(1))
         else:
@@ -233,6 +238,9 @@ class PoseNet(nn.Module):
             parts = [pos_unit.unsqueeze(1).expand(-1, w, -1), quats.flatten(2)]
             if spec.use_head:
                 parts.append(head)
+            if self.p2_reads_p1:
+                assert out is not None
+                parts.append(out)
             out2, _ = self.p2_rnn(torch.cat(parts, dim=-1))
             r6 = self.p2_head(out2[:, -1])
         else:

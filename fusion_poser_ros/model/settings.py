@@ -100,6 +100,11 @@ class ModelSettings:
     # positions come out as fractions of it, scaled back to metres inside the model (a
     # second model input). "none": raw metres in and out (forced for variants without head).
     body_size: str = "standing_height"
+    # P2 also reads P1's recurrent features at every window frame (its biLSTM output, which
+    # has seen every IMU's acceleration too), not only P1's positions and the orientations
+    # as in the paper. A lever for the joint angles (the DIP-style peer, whose rotations come
+    # from such features, has the better angles: docs/results.md).
+    p2_reads_p1_features: bool = False
 
     def check(self, where: str) -> None:
         if self.body_size not in ("standing_height", "none"):
