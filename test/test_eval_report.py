@@ -99,8 +99,14 @@ def test_report_numbers_plots_and_failures(first_run):
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
     md = (rep / "report.md").read_text()
     for word in ("| **overall** |", "| bandai |", "| hdm05 |", "| **low pose** |",
-                 "variant **", "lookahead 200 ms", "user/broken", *PLOTS):
+                 "variant **", "lookahead 200 ms", "user/broken", *PLOTS,
+                 "Estimator: `estimator.yaml`; skeleton positions `fit`"):
         assert word in md
+    # The estimator that made the figures, as read, is in metrics.json.
+    from fusion_poser_ros.runtime.settings import load_estimator_settings
+    assert doc["eval"]["estimator_settings"]["skeleton"]["positions"] == \
+        load_estimator_settings().skeleton.positions
+    assert doc["eval"]["estimator_config"].endswith("estimator.yaml")
 
 
 def test_resume_skips_finished_takes(first_run, model, data_folder, capsys):

@@ -80,6 +80,8 @@ def markdown(doc: dict, plots: dict[str, str]) -> str:
         f"{len(doc['failures'])} failed; seed {e['seed']}, calibration `{e['calibrate']}`, "
         f"stamps `{e['stamps']}`; {e['date']}, {e['elapsed_s']:.0f} s.",
         "",
+        _estimator_line(e),
+        "",
         "MPJPE and angle over the 15 evaluation joints in the body frame (posture); root: "
         "recovered vs recorded root in the tracking frame; global MPJPE: joints in the "
         "tracking frame after the whole streaming pipeline. Low pose: head less than 75 % "
@@ -138,3 +140,16 @@ def markdown(doc: dict, plots: dict[str, str]) -> str:
         lines.append("")
     lines.append("Every number, per take too: `metrics.json`.")
     return "\n".join(lines) + "\n"
+
+
+def _estimator_line(e: dict) -> str:
+    """The estimator's file and the settings that move every figure (older reports lack it)."""
+    st = e.get("estimator_settings")
+    if not st:
+        return "Estimator settings: not recorded."
+    sk, f = st.get("skeleton", {}), st.get("output_filter", {})
+    filt = (f"on, {f.get('min_cutoff_hz')} Hz / {f.get('beta')}, {f.get('order', 1)} "
+            f"stage(s)" if f.get("enabled") else "off")
+    return (f"Estimator: `{Path(e['estimator_config']).name}`; skeleton positions "
+            f"`{sk.get('positions')}`, bones `{sk.get('bones')}`, measured "
+            f"{list(sk.get('measured', []))}; output filter {filt}.")

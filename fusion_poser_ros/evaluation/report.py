@@ -22,7 +22,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..atomic import write_atomic
+from ..config import to_dict
 from ..paths import out_dir
+from ..runtime import settings as est_settings
 from .markdown import OVERALL_LABEL, fmt, markdown, sources
 from .runner import (  # noqa: F401 - the eval API, re-exported
     EvalConfig,
@@ -137,6 +139,10 @@ def evaluate(options: EvalOptions) -> dict:
         "failed": len(failures), "calibrate": cfg.calibrate, "stamps": cfg.stamps,
         "fingerprint": fingerprint(cfg), "standing": o.standing,
         "bones": dict(cfg.bones), "user_bones": cfg.user_bones,
+        # Which estimator produced these figures, as read (an ``extends`` chain resolved):
+        # the skeleton mode and the filter change every number, so a report says them.
+        "estimator_config": str(o.estimator_config or est_settings.DEFAULT_PATH),
+        "estimator_settings": to_dict(est_settings.load_estimator_settings(o.estimator_config)),
         "standing_heights_m": dict(cfg.standing_heights),
         "date": time.strftime("%Y-%m-%d %H:%M:%S %z"),
         "elapsed_s": time.monotonic() - t0,
