@@ -198,6 +198,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
           f"{live.get('root_cm', nan):.1f} cm, {live.get('frames', 0)} poses; same samples "
           f"offline: MPJPE {off.get('mpjpe_mm', nan):.1f} mm, root "
           f"{off.get('root_cm', nan):.1f} cm")
+    same = doc["same_frames"]
+    print(f"on the {same['live'].get('frames', 0)} frames both have: live MPJPE "
+          f"{same['live'].get('mpjpe_mm', nan):.1f} mm, offline "
+          f"{same['offline'].get('mpjpe_mm', nan):.1f} mm (live only: {same['live_only']} "
+          f"frames, the take's end; offline only: {same['offline_only']})")
     p = doc["processing_ms"]
     print(f"processing latency p50 {p['p50']:.2f} ms, p99 {p['p99']:.2f} ms "
           f"(+ {doc['lookahead_ms']:.0f} ms lookahead){doc_load}")

@@ -32,8 +32,14 @@ def test_demo_records_reports_and_the_bag_evaluates_the_same(tmp_path, data, mon
     assert live["frames"] > 120 and off["frames"] > 120          # 6.5 s at 30 Hz
     for key in ("mpjpe_mm", "global_mpjpe_mm", "angle_deg", "root_cm"):
         assert math.isfinite(live[key]), key
-    # DDS adds nothing but timing: the same samples offline give the same accuracy.
+    # DDS adds nothing but timing: the same samples offline give the same accuracy, and
+    # on the frames both have the same poses (live adds the take's end, which only its
+    # clock reaches).
     assert abs(live["mpjpe_mm"] - off["mpjpe_mm"]) < 0.1 * off["mpjpe_mm"] + 2.0
+    same = doc["same_frames"]
+    assert same["live"]["frames"] > 0.9 * off["frames"]
+    assert abs(same["live"]["mpjpe_mm"] - same["offline"]["mpjpe_mm"]) \
+        < 0.02 * same["offline"]["mpjpe_mm"] + 0.5
     assert doc["sensors"]["head"]["rejected"] == 0
     # States are compared with the same samples offline, without the take's end.
     assert doc["states_before_the_end"].get("tracking", 0) > 100

@@ -432,6 +432,15 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
     off = evaluate(events, keys, [ref[k][0] for k in keys], [ref[k][1] for k in keys],
                    [ref[k][2] for k in keys], [ref[k][3] for k in keys],
                    [ref[k][4] for k in keys], base, standing)
+    # Like for like: the frames both have. Live also poses the take's last second, which
+    # offline never reaches (nothing ticks it past the last sample), and may shed frames.
+    at = {round(float(g.stamp[i]), 6): i for i in with_pose}
+    both = [k for k in keys if k in at]
+    live_both = evaluate(events, both, *([getattr(g, a)[at[k]] for k in both] for a in
+                                          ("state", "positions", "orientations", "velocity",
+                                           "latency_ms")), base, standing)
+    off_both = evaluate(events, both, *([ref[k][j] for k in both] for j in range(5)),
+                        base, standing)
     # Age of a pose on arrival: lookahead + processing + DDS, from the pose's own stamp;
     # every pose's age is reported besides.
     stamps = np.array(g.stamp, dtype=np.float64)
@@ -447,6 +456,8 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
         "states_before_the_end": states_before_end,
         "states_offline_same_samples": offline_states,
         "live": live, "offline_same_samples": off,
+        "same_frames": {"live": live_both, "offline": off_both,
+                        "live_only": len(at) - len(both), "offline_only": len(keys) - len(both)},
         "processing_ms": _percentiles(node_lat),
         "pose_age_on_arrival_ms": _percentiles(age_ms),
         "pose_age_with_the_end_ms": _percentiles(age_all),
@@ -534,6 +545,14 @@ def _write_report(doc: dict, path: Path) -> None:
     for title, key, unit in rows:
         lines.append(f"| {title} | {_fmt(live, key, unit)} | {_fmt(off, key, unit)} |")
     lines.append(f"| frames with a pose | {live.get('frames', 0)} | {off.get('frames', 0)} |")
+    same = doc["same_frames"]
+    lines += ["", f"On the {same['live'].get('frames', 0)} frames both have (live also "
+              f"poses {same['live_only']} frames offline has not: the take's end, which only "
+              f"the live clock reaches; offline has {same['offline_only']} live has not): "
+              f"MPJPE live {_fmt(same['live'], 'mpjpe_mm', 'mm')}, offline "
+              f"{_fmt(same['offline'], 'mpjpe_mm', 'mm')}; root live "
+              f"{_fmt(same['live'], 'root_cm', 'cm')}, offline "
+              f"{_fmt(same['offline'], 'root_cm', 'cm')}."]
     p, a = doc["processing_ms"], doc["pose_age_on_arrival_ms"]
     lines += ["", f"Latency: processing from a sample's arrival to the published pose p50 "
               f"{p['p50']:.2f} ms, p99 {p['p99']:.2f} ms; a pose arrives {a['p50']:.0f} ms "
