@@ -66,6 +66,26 @@ def test_export_contract_metadata_and_parity(trained, shards, tmp_path):
         assert max(diff.values()) <= TOL, diff
 
 
+def test_half_storage_halves_the_file_and_keeps_the_outputs(trained, shards, tmp_path):
+    """--half: the large weights stored as float16 behind Casts; ONNX Runtime computes in
+    float32, so outputs move only by the weights' rounding (the shipped ensembles: no test
+    figure moved at 0.1 mm / 0.1 deg, docs/results.md)."""
+    full, half = tmp_path / "full.onnx", tmp_path / "half.onnx"
+    E.export(trained, full)
+    meta = E.export(trained, half, half=True)
+    assert half.stat().st_size < 0.6 * full.stat().st_size
+    assert load_metadata(half)["weights_storage"] == E.HALF_NOTE == meta["weights_storage"]
+    assert "weights_storage" not in load_metadata(full)
+    model, _ = T.model_from_checkpoint(trained)
+    ws = D.load_windows(shards, ["val"], model.window_offsets, "validation")
+    x, h = ws.inputs[:64].numpy(), ws.standing_height[:64].numpy()
+    a = E.onnx_session(full).run(None, {"inputs": x, "standing_height": h.reshape(-1, 1)})
+    b = E.onnx_session(half).run(None, {"inputs": x, "standing_height": h.reshape(-1, 1)})
+    assert abs(a[0] - b[0]).max() < 2e-3                # positions, m
+    assert abs(a[2] - b[2]).max() < 2e-2                # rotation matrix entries
+    assert abs(a[0] - b[0]).max() > 0                   # the weights really were rounded
+
+
 def test_metadata_reads_without_torch_or_onnx(trained, tmp_path):
     path = tmp_path / "m.onnx"
     E.export(trained, path)

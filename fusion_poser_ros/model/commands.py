@@ -59,12 +59,13 @@ def cmd_export(args: argparse.Namespace) -> int:
         from .export import export
     except ImportError as e:
         raise SystemExit(f"{TORCH_MISSING} ({e})") from None
-    meta = export(args.checkpoint, args.out)
+    meta = export(args.checkpoint, args.out, half=args.half)
     members = f" (an ensemble of {len(meta['ensemble'])})" if "ensemble" in meta else ""
     print(f"wrote {args.out}: variant {meta['variant']}{members}, window "
           f"{meta['window_offsets']} "
           f"at {meta['rate_hz']:g} Hz (lookahead {meta['lookahead_s'] * 1000:.0f} ms), "
-          f"inputs {', '.join(meta['inputs'])}")
+          f"inputs {', '.join(meta['inputs'])}"
+          + (f"; weights stored as {meta['weights_storage']}" if args.half else ""))
     return 0
 
 
@@ -97,5 +98,7 @@ def add_export_parser(sub) -> argparse.ArgumentParser:
                    help="best.pt or last.pt of a training run; several: one model, their "
                         "mean (an ensemble)")
     p.add_argument("--out", type=Path, default=Path("model.onnx"))
+    p.add_argument("--half", action="store_true",
+                   help="store the weights as float16 (half the file; computed in float32)")
     p.set_defaults(func=cmd_export)
     return p

@@ -171,11 +171,48 @@ def to_onnx_bytes(model: PoseNet | Ensemble) -> bytes:
     return buf.getvalue()
 
 
-def export_model(model: PoseNet | Ensemble, metadata: dict, out_path: str | Path) -> Path:
-    """Write ``model`` with ``metadata`` to ``out_path`` atomically; returns the path."""
+HALF_MIN_ELEMENTS = 256     # smaller tensors (biases, normalisation) stay float32
+HALF_NOTE = "float16 (computed in float32)"     # metadata weights_storage of such a file
+
+
+def store_half(proto) -> int:
+    """Store the graph's large float32 weights as float16, each read through a Cast back to
+    float32: the file halves, and ONNX Runtime folds the casts when it opens the model, so
+    it computes in float32 as before (only the weights' rounding, ~5e-4 relative, changes).
+    Returns how many tensors were converted."""
+    import onnx
+    from onnx import TensorProto, numpy_helper
+
+    graph = proto.graph
+    casts, done = [], 0
+    for init in graph.initializer:
+        if init.data_type != TensorProto.FLOAT:
+            continue
+        w = numpy_helper.to_array(init)
+        if w.size < HALF_MIN_ELEMENTS or np.abs(w).max(initial=0.0) >= 6.0e4:
+            continue
+        name = init.name
+        init.CopyFrom(numpy_helper.from_array(w.astype(np.float16), name + "__half"))
+        casts.append(onnx.helper.make_node("Cast", [name + "__half"], [name],
+                                           to=TensorProto.FLOAT, name=name + "__to_float"))
+        done += 1
+    # The casts come first: every node reads their outputs under the weights' old names.
+    nodes = casts + list(graph.node)
+    del graph.node[:]
+    graph.node.extend(nodes)
+    return done
+
+
+def export_model(model: PoseNet | Ensemble, metadata: dict, out_path: str | Path,
+                 half: bool = False) -> Path:
+    """Write ``model`` with ``metadata`` to ``out_path`` atomically; returns the path.
+    ``half``: large weights stored as float16 (``store_half``; recorded in the metadata)."""
     import onnx
 
     proto = onnx.load_model_from_string(to_onnx_bytes(model))
+    if half:
+        store_half(proto)
+        metadata = dict(metadata, weights_storage=HALF_NOTE)
     proto.producer_name = "fusion_poser_ros"
     proto.doc_string = (f"Fusion Poser ({metadata['variant']}): 6 IMUs + head tracker -> "
                         f"body-frame pose. Metadata key '{model_metadata.METADATA_KEY}'.")
@@ -187,7 +224,7 @@ def export_model(model: PoseNet | Ensemble, metadata: dict, out_path: str | Path
     return write_atomic(out_path, proto.SerializeToString())
 
 
-def export(ckpt: str | Path | list, out_path: str | Path) -> dict:
+def export(ckpt: str | Path | list, out_path: str | Path, half: bool = False) -> dict:
     """Export checkpoint ``ckpt`` (or several: an ``Ensemble`` of them) to ONNX at
     ``out_path``; returns the metadata written (the first checkpoint's, and with several
     an ``ensemble`` entry naming each member's run and validation)."""
@@ -203,7 +240,9 @@ def export(ckpt: str | Path | list, out_path: str | Path) -> dict:
         meta["ensemble"] = [{"checkpoint": Path(p).parent.name + "/" + Path(p).name,
                              "seed": c["config"].get("seed"), "best_val": c.get("best")}
                             for p, c in zip(paths, loaded, strict=True)]
-    export_model(model, meta, out_path)
+    if half:
+        meta["weights_storage"] = HALF_NOTE
+    export_model(model, meta, out_path, half=half)
     return meta
 
 
