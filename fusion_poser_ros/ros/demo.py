@@ -429,9 +429,8 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
     end = base + float(events.stamps[-1]) - END_S
     ref, offline_states = offline(events, settings, base, end)
     keys = sorted(ref)
-    off = evaluate(events, keys, [ref[k][0] for k in keys], [ref[k][1] for k in keys],
-                   [ref[k][2] for k in keys], [ref[k][3] for k in keys],
-                   [ref[k][4] for k in keys], base, standing)
+    off = evaluate(events, keys, *([ref[k][j] for k in keys] for j in range(5)), base,
+                   standing)
     # Like for like: the frames both have. Live also poses the take's last second, which
     # offline never reaches (nothing ticks it past the last sample), and may shed frames.
     at = {round(float(g.stamp[i]), 6): i for i in with_pose}
