@@ -133,3 +133,20 @@ def test_body_pose_bytes_are_the_message_conversions_builds(body_id):
         got = deserialize_message(wire.body_pose(e, body_id, "tracking"), BodyPose)
         assert got == ref, e.state
         assert len(got.positions) == (21 if e.has_pose else 0)
+
+
+@pytest.mark.parametrize("count", [1, 2, 23])
+def test_tf_bytes_are_the_message_conversions_builds(count):
+    from tf2_msgs.msg import TFMessage
+
+    rng = np.random.default_rng(count)
+    rows = []
+    for i in range(count):               # frame names of every length mod 8 (each padding)
+        q = rng.normal(size=4)
+        rows.append(("body_1/" + "p" * (i % 9), "body_1/child" + "c" * (i % 7),
+                     rng.normal(size=3), q / np.linalg.norm(q)))
+    stamp = 1765987654.123456789
+    ref = TFMessage(transforms=[cv.transform(stamp, *r) for r in rows])
+    got = deserialize_message(wire.tf_message(stamp, rows), TFMessage)
+    assert got == ref          # (not the bytes: rclpy leaves its padding uninitialised)
+    assert len(got.transforms) == count

@@ -476,15 +476,15 @@ class EstimatorNode(Node):
         if self.pub_joints.get_subscription_count():
             self._publish_joint_state(out)
         hips = skeleton.JOINT_INDEX["Hips"]
-        tfs = [cv.transform(stamp, self.frame, self.prefix + "body_root",
-                            out.positions[hips], out.orientations[hips])]
+        tfs = [(self.frame, self.prefix + "body_root", out.positions[hips],
+                out.orientations[hips])]
         if self.skeleton_tf and self.skeleton_tf_due(stamp):
-            tfs.append(cv.transform(stamp, self.prefix + "body_root", self.prefix + "Hips",
-                                    np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])))
+            tfs.append((self.prefix + "body_root", self.prefix + "Hips", np.zeros(3),
+                        np.array([1.0, 0.0, 0.0, 0.0])))
             for parent, child, tr, q in body_model.skeleton_transforms(out.positions,
                                                                        out.orientations):
-                tfs.append(cv.transform(stamp, self.prefix + parent, self.prefix + child, tr, q))
-        self.pub_tf.publish(TFMessage(transforms=tfs))
+                tfs.append((self.prefix + parent, self.prefix + child, tr, q))
+        self.pub_tf.publish(wire.tf_message(stamp, tfs))
         if (self.with_markers and self.markers_due(stamp)
                 and self.pub_markers.get_subscription_count()):
             self.pub_markers.publish(markers.skeleton_markers(

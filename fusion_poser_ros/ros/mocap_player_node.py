@@ -36,7 +36,7 @@ from tf2_msgs.msg import TFMessage
 
 from .. import skeleton
 from . import conversions as cv
-from . import markers, topics
+from . import markers, topics, wire
 from .parameters import ParameterSpec, declare_checked
 from .spinning import run_node
 
@@ -235,10 +235,9 @@ class MocapPlayerNode(Node):
                                                   ev.orientation[i]))
         else:
             truth = ev.truth
-            tfs = [cv.transform(stamp, self.frame, self.gt_prefix + name,
-                                truth.positions[i, j], truth.rotations[i, j])
-                   for j, name in enumerate(skeleton.JOINTS)]
-            self.pub_tf.publish(TFMessage(transforms=tfs))
+            tfs = [(self.frame, self.gt_prefix + name, truth.positions[i, j],
+                    truth.rotations[i, j]) for j, name in enumerate(skeleton.JOINTS)]
+            self.pub_tf.publish(wire.tf_message(stamp, tfs))
             self.pub_gt_markers.publish(markers.skeleton_markers(
                 stamp, self.frame, truth.positions[i], "gt", 2, ns="gt", color="truth",
                 label="ground truth"))

@@ -1,11 +1,12 @@
-"""The estimator's messages in their serialized (CDR) form: inputs read, BodyPose written.
+"""The estimator's messages in their serialized (CDR) form: inputs read, BodyPose and TF
+written.
 
 Six IMUs at 60 Hz and a head tracker at 72 Hz are ~430 messages a second per body. rclpy
 builds a Python object per message (its constructor checks every field in Python), and
 that cost more of the input thread than the estimator's own per-sample work
 (docs/ros.md, "Cheap per body"). The subscriptions take the raw bytes instead, and this
 module reads the few fields the estimator uses with one ``numpy.frombuffer``; BodyPose
-(21 joints) goes out as bytes written here for the same reason.
+(21 joints) and the TF of each pose go out as bytes written here for the same reason.
 
 Plain CDR (XCDR1, what rmw_fastrtps and rmw_cyclonedds put on the wire for ROS 2 types):
 a 4-byte encapsulation header (0x00 0x01 little endian, 0x00 0x00 big endian), then the
@@ -170,4 +171,21 @@ def body_pose(estimate, body_id: str, frame_id: str) -> bytes:
         w.pack("<III", 0, 0, 0)
         w.doubles(np.zeros(3))
     w.pack("<f", float(estimate.latency_ms))
+    return bytes(w.buf)
+
+
+def tf_message(stamp: float, transforms) -> bytes:
+    """tf2_msgs/TFMessage, serialized: ``transforms`` (parent, child, translation (3,),
+    rotation (w, x, y, z)) all at ``stamp``; the message ``conversions.transform`` builds
+    (a test holds them equal), without a Python object per field."""
+    t = to_time(stamp)
+    w = _Writer()
+    w.pack("<I", len(transforms))
+    for parent, child, translation, rotation in transforms:
+        w.pack("<iI", t.sec, t.nanosec)
+        w.string(parent)
+        w.string(child)
+        q = np.asarray(rotation, dtype=np.float64).reshape(4)
+        w.doubles(np.concatenate([np.asarray(translation, dtype=np.float64).reshape(3),
+                                  q[[1, 2, 3, 0]]]))
     return bytes(w.buf)
