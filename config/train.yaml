@@ -24,6 +24,8 @@ grad_clip: 1.0          # max gradient norm (0: off)
 seed: 0
 threads: 0              # torch threads per process (0: torch's default); 1 under torchrun on 2 cores
 max_steps: 0            # stop after this many optimiser steps (0: no limit)
+window_offsets: null    # the window frames read, a subset of the shards' (null: all they store);
+                        # shards synthesised with a wider window serve narrower runs too
 select_by: lab_mean     # best.pt by validation MPJPE averaged over labs (bandai, cmu, hdm05)
                         # unweighted; overall: over all windows (80 % Bandai, one body)
 

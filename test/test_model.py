@@ -73,6 +73,21 @@ def test_low_latency_lookahead_and_ablation_inputs():
     assert not dip.uses_standing_height
 
 
+def test_window_offsets_pick_a_subset_of_the_stored_window():
+    """One set of wide-window shards serves narrower runs; the variant's rule still holds."""
+    wide = [-45, -30, -20] + STORED
+    m = build_model(S.TrainSettings(model=SMALL, window_offsets=STORED), wide)
+    assert m.window_offsets == STORED and m.window == len(STORED)
+    ll = build_model(S.TrainSettings(variant="low_latency", model=SMALL,
+                                     window_offsets=[-30, -4, 0, 2]), wide)
+    assert ll.window_offsets == [-30, -4, 0]
+    with pytest.raises(ValueError, match=r"not \[-3\]"):
+        build_model(S.TrainSettings(model=SMALL, window_offsets=[-3, 0]), wide)
+    for bad in ([-4, -10, 0], [-4, 2]):
+        with pytest.raises(ConfigError, match="window_offsets"):
+            S.TrainSettings(window_offsets=bad).check("train.yaml")
+
+
 def test_p2_reads_p1_features_only_when_asked():
     """With P2's weights on its paper inputs (positions, orientations, head height) zeroed,
     the rotations no longer depend on the input, unless P2 also reads P1's features."""

@@ -257,7 +257,8 @@ class PoseNet(nn.Module):
 
 def build_model(settings: TrainSettings, stored_offsets: list[int]) -> PoseNet:
     """The network for ``settings.variant`` on the shards' window (it picks its subset)."""
-    return PoseNet(settings, used_offsets(list(stored_offsets), settings.spec))
+    return PoseNet(settings, used_offsets(list(stored_offsets), settings.spec,
+                                         settings.window_offsets))
 
 
 def count_parameters(model: nn.Module) -> int:

@@ -70,11 +70,23 @@ def variant_spec(name: str) -> VariantSpec:
     return VARIANTS[name]
 
 
-def used_offsets(stored: list[int], spec: VariantSpec) -> list[int]:
-    """The subset of the shards' window offsets a variant uses (always contains 0)."""
+def used_offsets(stored: list[int], spec: VariantSpec,
+                 chosen: list[int] | None = None) -> list[int]:
+    """The subset of the shards' window offsets a variant uses (always contains 0).
+
+    ``chosen`` (``window_offsets`` of the settings): the run reads only these of the stored
+    frames, so one set of shards with a wide window serves runs with narrower ones; the
+    variant's rule (e.g. causal) then applies to them.
+    """
     stored = [int(f) for f in stored]
     if 0 not in stored:
         raise ValueError(f"window offsets {stored} lack the current frame (offset 0)")
+    if chosen is not None:
+        missing = [int(f) for f in chosen if int(f) not in stored]
+        if missing:
+            raise ValueError(f"window_offsets {list(chosen)}: the shards store {stored}, "
+                             f"not {missing}")
+        stored = [int(f) for f in chosen]
     if spec.window == "all":
         return stored
     if spec.window == "current":
@@ -183,6 +195,9 @@ class TrainSettings:
     seed: int = 0
     threads: int = 0                    # torch intra-op threads per process (0: torch default)
     max_steps: int = 0                  # stop after this many optimiser steps (0: no limit)
+    # The window frames this run reads: a subset of the shards' stored offsets (with 0),
+    # strictly increasing; null: all of them (the variant's rule applies either way).
+    window_offsets: list[int] | None = None
     # best.pt: lowest validation MPJPE as the unweighted mean over labs (lab_mean), or
     # over all windows (overall: mostly Bandai's one body)
     select_by: str = "lab_mean"
@@ -204,6 +219,10 @@ class TrainSettings:
         if not 0.0 <= self.augment.mirror <= 1.0:
             raise config.ConfigError(f"{where}.augment.mirror: a probability in [0, 1]")
         self.sampling.check(f"{where}.sampling")
+        offs = self.window_offsets
+        if offs is not None and (0 not in offs or sorted(set(offs)) != list(offs)):
+            raise config.ConfigError(f"{where}.window_offsets: strictly increasing frame "
+                                     f"offsets including 0, got {offs}")
         if self.select_by not in ("lab_mean", "overall"):
             raise config.ConfigError(f"{where}.select_by: lab_mean or overall, got "
                                      f"{self.select_by!r}")

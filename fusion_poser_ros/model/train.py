@@ -373,7 +373,7 @@ def run(config_path: str | Path | None = None, overrides: dict | None = None,
 
     manifest = D.read_manifest(data_dir)
     stored = [int(f) for f in manifest["window_offsets"]]
-    offsets = used_offsets(stored, settings.spec)
+    offsets = used_offsets(stored, settings.spec, settings.window_offsets)
     train_set = D.load_windows(data_dir, settings.train_parts, offsets, "training",
                                settings.sources, split_file)
     val_set = D.load_windows(data_dir, settings.val_parts, offsets, "validation (model "
