@@ -161,3 +161,41 @@ def test_an_ensemble_is_the_mean_of_its_members(trained, shards, tmp_path):
     mean0 = ((ra + rb) / 2)[..., :, 0].numpy()
     np.testing.assert_allclose(r[..., :, 0], mean0 / np.linalg.norm(mean0, axis=-1,
                                                                    keepdims=True), atol=1e-5)
+
+
+def test_mirror_averaging_gives_the_mirror_image_the_mirrored_pose(trained, shards, tmp_path):
+    """``export --mirror``: the network and its run on the mirrored body, averaged. The
+    mirror image of a user's sensors then gets exactly the mirror image of the pose (one
+    network alone does not), and the metadata says so."""
+    import numpy as np
+
+    path = tmp_path / "mirrored.onnx"
+    meta = E.export([trained], path, mirror=True)
+    assert load_metadata(path)["mirror_average"] is True and meta["mirror_average"]
+    plain = tmp_path / "plain.onnx"
+    E.export([trained], plain)
+    a, _ = T.model_from_checkpoint(trained)
+    ws = D.load_windows(shards, ["val"], a.window_offsets, "validation")
+    x, h = ws.inputs[:16], ws.standing_height[:16].reshape(-1, 1).numpy()
+    xm = D.mirror_inputs(x)
+
+    def run(model, inputs):
+        out = E.onnx_session(model).run(list(E.OUTPUT_NAMES),
+                                        {"inputs": inputs.numpy(), "standing_height": h})
+        return [torch.from_numpy(o) for o in out]
+
+    for model, equivariant in ((path, True), (plain, False)):
+        direct = run(model, x)
+        back = D.mirror_pose(*run(model, xm))
+        gaps = [float((u - v).abs().max()) for u, v in zip(direct, back, strict=True)]
+        if equivariant:
+            assert max(gaps) < 1e-4, gaps
+        else:
+            assert gaps[0] > 1e-3, gaps                    # a network alone is not
+    # and it is the mean of the two runs of the one network
+    with torch.no_grad():
+        p, v, _ = a.eval()(x, torch.from_numpy(h))
+        pm, vm, _ = D.mirror_pose(*a(xm, torch.from_numpy(h)))
+    got = run(path, x)
+    np.testing.assert_allclose(got[0].numpy(), ((p + pm) / 2).numpy(), atol=TOL)
+    np.testing.assert_allclose(got[1].numpy(), ((v + vm) / 2).numpy(), atol=TOL)
