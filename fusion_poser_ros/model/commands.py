@@ -59,10 +59,8 @@ def cmd_export(args: argparse.Namespace) -> int:
         from .export import export
     except ImportError as e:
         raise SystemExit(f"{TORCH_MISSING} ({e})") from None
-    meta = export(args.checkpoint, args.out, half=args.half, mirror=args.mirror)
+    meta = export(args.checkpoint, args.out, half=args.half)
     members = f" (an ensemble of {len(meta['ensemble'])})" if "ensemble" in meta else ""
-    if args.mirror:
-        members += ", each also on the mirrored body"
     print(f"wrote {args.out}: variant {meta['variant']}{members}, window "
           f"{meta['window_offsets']} "
           f"at {meta['rate_hz']:g} Hz (lookahead {meta['lookahead_s'] * 1000:.0f} ms), "
@@ -102,8 +100,5 @@ def add_export_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("model.onnx"))
     p.add_argument("--half", action="store_true",
                    help="store the weights as float16 (half the file; computed in float32)")
-    p.add_argument("--mirror", action="store_true",
-                   help="also run each network on the mirrored body and average (twice "
-                        "the inference)")
     p.set_defaults(func=cmd_export)
     return p

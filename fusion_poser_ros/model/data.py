@@ -250,30 +250,18 @@ _V_SIGN = torch.tensor([1.0, -1.0, 1.0])
 _R_SIGN = _V_SIGN[:, None] * _V_SIGN[None, :]     # M R M elementwise
 
 
-def mirror_inputs(x: torch.Tensor) -> torch.Tensor:
-    """Raw windows (..., 43) of the mirrored body: IMUs change sides, M R M, M a."""
-    per = x[..., 1:].reshape(x.shape[:-1] + (bodyframe.NUM_IMUS, bodyframe.FEATURES_PER_IMU))
-    per_m = per[..., IMU_MIRROR, :] * torch.cat([_Q_SIGN, _V_SIGN])
-    return torch.cat([x[..., :1], per_m.flatten(-2)], dim=-1)
-
-
-def mirror_pose(positions: torch.Tensor, root_velocity: torch.Tensor,
-                rotations: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Targets (or outputs) (B, 21, 3), (B, 2), (B, 21, 3, 3) of the mirrored body (its
-    own inverse)."""
-    return (positions[:, JOINT_MIRROR] * _V_SIGN, root_velocity * _V_SIGN[:2],
-            rotations[:, JOINT_MIRROR] * _R_SIGN)
-
-
 def mirror(batch: dict[str, torch.Tensor], mask: torch.Tensor) -> dict[str, torch.Tensor]:
     """Mirror the windows where ``mask`` (B,) is true; other windows are left as they are."""
     if not bool(mask.any()):
         return batch
     out = dict(batch)
     x = batch["inputs"]
-    x_m = mirror_inputs(x)
-    pos_m, vel_m, rot_m = mirror_pose(batch["positions"], batch["root_velocity"],
-                                      batch["rotations"])
+    per = x[..., 1:].reshape(x.shape[:-1] + (bodyframe.NUM_IMUS, bodyframe.FEATURES_PER_IMU))
+    per_m = per[..., IMU_MIRROR, :] * torch.cat([_Q_SIGN, _V_SIGN])
+    x_m = torch.cat([x[..., :1], per_m.flatten(-2)], dim=-1)
+    pos_m = batch["positions"][:, JOINT_MIRROR] * _V_SIGN
+    rot_m = batch["rotations"][:, JOINT_MIRROR] * _R_SIGN
+    vel_m = batch["root_velocity"] * _V_SIGN[:2]
     m = mask.reshape(-1, 1, 1)
     out["inputs"] = torch.where(m, x_m, x)
     out["positions"] = torch.where(m, pos_m, batch["positions"])

@@ -120,7 +120,7 @@ class Ensemble(torch.nn.Module):
     theirs (Gram-Schmidt on the mean's first two columns). The members' independent
     frame-to-frame noise partly averages out (docs/results.md, "Ensembles")."""
 
-    def __init__(self, members: list):
+    def __init__(self, members: list[PoseNet]):
         super().__init__()
         first = members[0]
         for m in members[1:]:
@@ -143,26 +143,6 @@ class Ensemble(torch.nn.Module):
         return pos, vel, rotation_6d_to_matrix(torch.cat([rot[..., :, 0], rot[..., :, 1]], -1))
 
 
-class Mirrored(torch.nn.Module):
-    """A network run on the mirrored body (left and right swapped, ``data.mirror``), its
-    pose mirrored back: what it would say seeing the user's mirror image. Trained with
-    mirroring, it is an ensemble member for free (``export --mirror``): the two answers'
-    errors are partly independent (docs/results.md, "Mirror averaging")."""
-
-    def __init__(self, model: PoseNet):
-        super().__init__()
-        self.model = model
-        self.window_offsets = model.window_offsets
-        self.window = model.window
-        self.uses_standing_height = model.uses_standing_height
-
-    def forward(self, x, *rest):
-        from .data import mirror_inputs, mirror_pose
-
-        pos, vel, rot = self.model(mirror_inputs(x), *rest)
-        return mirror_pose(pos, vel, rot)
-
-
 def example_inputs(model: PoseNet, batch: int = 2) -> tuple[torch.Tensor, ...]:
     """Plausible raw inputs (unit quaternions, 1.6 m head) for tracing and benchmarks."""
     g = torch.Generator().manual_seed(0)
@@ -176,7 +156,7 @@ def example_inputs(model: PoseNet, batch: int = 2) -> tuple[torch.Tensor, ...]:
     return (x,)
 
 
-def to_onnx_bytes(model: PoseNet | Ensemble | Mirrored) -> bytes:
+def to_onnx_bytes(model: PoseNet | Ensemble) -> bytes:
     """The model as ONNX (no metadata): TorchScript-based exporter, opset ``OPSET``."""
     model = model.eval()
     args = example_inputs(model)
@@ -223,7 +203,7 @@ def store_half(proto) -> int:
     return done
 
 
-def export_model(model: PoseNet | Ensemble | Mirrored, metadata: dict, out_path: str | Path,
+def export_model(model: PoseNet | Ensemble, metadata: dict, out_path: str | Path,
                  half: bool = False) -> Path:
     """Write ``model`` with ``metadata`` to ``out_path`` atomically; returns the path.
     ``half``: large weights stored as float16 (``store_half``; recorded in the metadata)."""
@@ -244,28 +224,22 @@ def export_model(model: PoseNet | Ensemble | Mirrored, metadata: dict, out_path:
     return write_atomic(out_path, proto.SerializeToString())
 
 
-def export(ckpt: str | Path | list, out_path: str | Path, half: bool = False,
-           mirror: bool = False) -> dict:
+def export(ckpt: str | Path | list, out_path: str | Path, half: bool = False) -> dict:
     """Export checkpoint ``ckpt`` (or several: an ``Ensemble`` of them) to ONNX at
     ``out_path``; returns the metadata written (the first checkpoint's, and with several
-    an ``ensemble`` entry naming each member's run and validation). ``mirror``: every
-    network also runs on the mirrored body (``Mirrored``), all averaged as one ensemble
-    (metadata ``mirror_average``)."""
+    an ``ensemble`` entry naming each member's run and validation)."""
     paths = list(ckpt) if isinstance(ckpt, (list, tuple)) else [ckpt]
     loaded = [load_checkpoint(p) for p in paths]
     models = [model_from_checkpoint(c)[0] for c in loaded]
     if len({c["variant"] for c in loaded}) > 1:
         raise ValueError(f"ensemble members of different variants: "
                          f"{sorted({c['variant'] for c in loaded})}")
-    runs: list = models + ([Mirrored(m) for m in models] if mirror else [])
-    model = runs[0] if len(runs) == 1 else Ensemble(runs)
+    model = models[0] if len(models) == 1 else Ensemble(models)
     meta = build_metadata(models[0], loaded[0])
     if len(models) > 1:
         meta["ensemble"] = [{"checkpoint": Path(p).parent.name + "/" + Path(p).name,
                              "seed": c["config"].get("seed"), "best_val": c.get("best")}
                             for p, c in zip(paths, loaded, strict=True)]
-    if mirror:
-        meta["mirror_average"] = True
     if half:
         meta["weights_storage"] = HALF_NOTE
     export_model(model, meta, out_path, half=half)
