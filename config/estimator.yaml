@@ -83,3 +83,7 @@ output_filter:
   d_cutoff_hz: 1.0
   order: 1                       # stages in a row, each at order x the cutoff (same lag, less shake)
 threads: 1                       # ONNX Runtime intra-op threads (0: its default)
+# Average the network's pose with its pose of the user's mirror image (left and right
+# swapped, one run of two windows; the network was trained with mirroring).
+# docs/results.md, "Mirror averaging".
+mirror_average: false

@@ -653,3 +653,30 @@ def test_nearest_rotation_keeps_rotations_and_projects_the_rest():
     assert (np.linalg.det(r) > 0).all()
     others = np.r_[0:3, 4:21]
     assert np.abs(r[others] - m[others]).max() < 0.05        # the nearest, not any rotation
+
+
+def test_mirror_average_gives_the_mirror_image_the_mirrored_pose(streams, synth):
+    """``mirror_average``: the shipped network's answer averaged with its answer for the
+    mirror image. The user's mirror image then gets exactly the mirrored pose, which one
+    network alone does not (else the average would change nothing); and it is the mean
+    of the two plain runs."""
+    from fusion_poser_ros import mirror
+    from fusion_poser_ros.runtime.model_session import ModelSession
+
+    s = load_estimator_settings()
+    x, _ = bf.body_frame_features(streams, calibration_s=synth.calibration_s)
+    win, _ = bf.windows(x, s.window_offsets)
+    picks = win[::max(1, len(win) // 6)][:6]
+    np.testing.assert_array_equal(mirror.inputs(mirror.inputs(picks)), picks)
+    plain = ModelSession(s.model_path(), s)
+    avg = ModelSession(s.model_path(), s.replaced(mirror_average=True))
+    gaps = []
+    for w in picks:
+        a, am = avg.run(w, 1.6), mirror.pose(*avg.run(mirror.inputs(w), 1.6))
+        for u, v in zip(a, am, strict=True):
+            np.testing.assert_allclose(u, v, atol=2e-5)
+        p, pm = plain.run(w, 1.6), mirror.pose(*plain.run(mirror.inputs(w), 1.6))
+        for u, v, got in zip(p, pm, a, strict=True):
+            np.testing.assert_allclose(got, (u + v) / 2, atol=2e-5)
+        gaps.append(float(np.abs(p[0] - pm[0]).max()))
+    assert max(gaps) > 5e-3, gaps                      # metres: the network alone is not

@@ -18,8 +18,7 @@ HDM05 actor), except for Bandai: all its files share one skeleton, so one body p
 (a per-take estimate would call a crouching style a short person).
 
 Mirroring (augmentation) swaps left and right: sensors and joints change sides and every
-vector is reflected in the x-z plane (M = diag(1, -1, 1)). The canonical T-pose bone frames
-are all identity, so a mirrored orientation is M R M (quaternion (w, -x, y, -z)).
+vector is reflected in the x-z plane (``fusion_poser_ros.mirror``, which says why).
 """
 
 from __future__ import annotations
@@ -31,7 +30,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .. import bodyframe, skeleton
+from .. import bodyframe
+from .. import mirror as mirroring
 from .. import rotations as rot
 from ..posture import LOW_POSE_FRACTION, STANDING_PERCENTILE
 from ..split import SPLIT_FILE, read_split
@@ -231,23 +231,11 @@ def normalization(model_features, data: WindowSet, chunk: int = 8192
 # --------------------------------------------------------------------------------------
 # mirroring
 
-def _swap_index(names: tuple[str, ...], left: str, right: str) -> list[int]:
-    out = []
-    for n in names:
-        if n.startswith(left):
-            out.append(names.index(right + n[len(left):]))
-        elif n.startswith(right):
-            out.append(names.index(left + n[len(right):]))
-        else:
-            out.append(names.index(n))
-    return out
-
-
-JOINT_MIRROR = _swap_index(skeleton.JOINTS, "Left", "Right")
-IMU_MIRROR = _swap_index(skeleton.SENSOR_SITES, "left_", "right_")
-_Q_SIGN = torch.tensor([1.0, -1.0, 1.0, -1.0])     # (w, x, y, z) -> (w, -x, y, -z)
-_V_SIGN = torch.tensor([1.0, -1.0, 1.0])
-_R_SIGN = _V_SIGN[:, None] * _V_SIGN[None, :]     # M R M elementwise
+JOINT_MIRROR = mirroring.JOINT_SWAP
+IMU_MIRROR = mirroring.SITE_SWAP
+_IMU_SIGN = torch.as_tensor(mirroring.IMU_SIGN, dtype=torch.float32)
+_V_SIGN = torch.as_tensor(mirroring.V_SIGN, dtype=torch.float32)
+_R_SIGN = torch.as_tensor(mirroring.R_SIGN, dtype=torch.float32)
 
 
 def mirror(batch: dict[str, torch.Tensor], mask: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -257,7 +245,7 @@ def mirror(batch: dict[str, torch.Tensor], mask: torch.Tensor) -> dict[str, torc
     out = dict(batch)
     x = batch["inputs"]
     per = x[..., 1:].reshape(x.shape[:-1] + (bodyframe.NUM_IMUS, bodyframe.FEATURES_PER_IMU))
-    per_m = per[..., IMU_MIRROR, :] * torch.cat([_Q_SIGN, _V_SIGN])
+    per_m = per[..., IMU_MIRROR, :] * _IMU_SIGN
     x_m = torch.cat([x[..., :1], per_m.flatten(-2)], dim=-1)
     pos_m = batch["positions"][:, JOINT_MIRROR] * _V_SIGN
     rot_m = batch["rotations"][:, JOINT_MIRROR] * _R_SIGN

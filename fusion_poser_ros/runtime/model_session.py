@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import bodyframe as bf
-from .. import skeleton
+from .. import mirror, skeleton
 from ..model_metadata import MetadataError, load_metadata, needs_standing_height
 from .settings import EstimatorSettings
 
@@ -156,7 +156,9 @@ class ModelSession:
             raise FileNotFoundError(f"model file {path} not found (model: in {where})")
         self.path = path
         self.info = read_model_metadata(path)
-        self._session = open_session(path, settings.threads, batch=1)
+        self.mirror_average = bool(settings.mirror_average)
+        self._batch = 2 if self.mirror_average else 1
+        self._session = open_session(path, settings.threads, batch=self._batch)
         # (the batch axis as the file declares it, not as fixed for this session)
         ins = {i.name: ["batch", *i.shape[1:]] for i in self._session.get_inputs()}
         outs = [o.name for o in self._session.get_outputs()]
@@ -167,10 +169,17 @@ class ModelSession:
     def run(self, window: np.ndarray, standing_height: float
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One (W, 43) window -> body positions (21, 3), root velocity, rotation matrices
-        (21, 3, 3), float64. Raises what ONNX Runtime raises."""
-        feeds = {MODEL_INPUT: window[None].astype(np.float32)}
+        (21, 3, 3), float64. With ``mirror_average`` the window and its mirror image run
+        as one batch and the answers are averaged: the matrices are then a mean of two
+        rotations, which callers put back on SO(3) (``nearest_rotation``). Raises what
+        ONNX Runtime raises."""
+        x = window[None] if not self.mirror_average else np.stack([window, mirror.inputs(window)])
+        feeds = {MODEL_INPUT: x.astype(np.float32)}
         if self.needs_standing:
-            feeds[MODEL_STANDING] = np.array([[standing_height]], dtype=np.float32)
-        pos, vel, mats = self._session.run(self._out_names, feeds)
-        return (np.asarray(pos[0], dtype=np.float64), np.asarray(vel[0], dtype=np.float64),
-                np.asarray(mats[0], dtype=np.float64))
+            feeds[MODEL_STANDING] = np.full((self._batch, 1), standing_height, dtype=np.float32)
+        pos, vel, mats = (np.asarray(o, dtype=np.float64)
+                          for o in self._session.run(self._out_names, feeds))
+        if not self.mirror_average:
+            return pos[0], vel[0], mats[0]
+        pm, vm, mm = mirror.pose(pos[1], vel[1], mats[1])
+        return (pos[0] + pm) / 2, (vel[0] + vm) / 2, (mats[0] + mm) / 2

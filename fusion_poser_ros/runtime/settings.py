@@ -134,6 +134,9 @@ class EstimatorSettings:
     skeleton: SkeletonSettings = field(default_factory=SkeletonSettings)
     output_filter: OutputFilterSettings = field(default_factory=OutputFilterSettings)
     threads: int = 1                 # ONNX Runtime intra-op threads
+    # Average the network's pose with its pose of the mirror image (``fusion_poser_ros.
+    # mirror``): one run of two windows; docs/results.md, "Mirror averaging".
+    mirror_average: bool = False
     source: str | None = config.source_field()   # the file read (relative paths, messages)
 
     def site_list(self) -> list[ImuSettings]:
