@@ -130,20 +130,24 @@ def split_inputs(x: Array) -> tuple[Array, Array, Array]:
     return x[..., 0], per[..., :4], per[..., 4:]
 
 
-def window_centres(num_frames: int, offsets: list[int] | Array) -> Array:
-    """Centre frames t whose window t + f (every configured f) lies inside the take."""
+def window_centres(num_frames: int, offsets: list[int] | Array, pad_before: int = 0) -> Array:
+    """Centre frames t whose window t + f (every configured f) lies inside the take, or
+    reaches at most ``pad_before`` frames before its start."""
     offsets = np.asarray(offsets, dtype=np.int64)
-    return np.arange(max(0, -int(offsets.min())), num_frames - max(0, int(offsets.max())))
+    return np.arange(max(0, -int(offsets.min()) - int(pad_before)),
+                     num_frames - max(0, int(offsets.max())))
 
 
-def windows(x: Array, offsets: list[int] | Array) -> tuple[Array, Array]:
+def windows(x: Array, offsets: list[int] | Array, pad_before: int = 0) -> tuple[Array, Array]:
     """Eq. 1: stacked frames (N, len(offsets), F) for every valid centre t, and the centres.
 
-    Row n holds x[t_n + f] for f in offsets (offsets come from configuration).
+    Row n holds x[t_n + f] for f in offsets (offsets come from configuration). Frames
+    before the take's first (``pad_before`` at most) are its first frame, as the streaming
+    estimator pads a window that reaches before its timeline's start.
     """
     offsets = np.asarray(offsets, dtype=np.int64)
-    centres = window_centres(x.shape[0], offsets)
-    return x[centres[:, None] + offsets[None, :]], centres
+    centres = window_centres(x.shape[0], offsets, pad_before)
+    return x[np.maximum(centres[:, None] + offsets[None, :], 0)], centres
 
 
 def root_velocity(root_p: Array, dt: float) -> Array:

@@ -124,6 +124,12 @@ def test_windows(settings):
     stacked, centres = bf.windows(x, [0, 1, 2])
     np.testing.assert_array_equal(centres, np.arange(0, n - 2))
     assert bf.windows(x[:10], offsets)[0].shape == (0, 10, f)
+    # padded at the start (as the estimator pads): frames before the first are the first
+    stacked, centres = bf.windows(x, [-20, -3, 0, 2], pad_before=5)
+    np.testing.assert_array_equal(centres, np.arange(15, n - 2))
+    np.testing.assert_array_equal(stacked[0], x[[0, 12, 15, 17]])
+    np.testing.assert_array_equal(stacked[5], x[[0, 17, 20, 22]])
+    np.testing.assert_array_equal(stacked[6], x[[1, 18, 21, 23]])
 
 
 @pytest.mark.parametrize("heading, v_body", [(2.0, (1.3, 0.0)), (-0.7, (0.0, -0.6)),

@@ -253,6 +253,30 @@ def test_inputs_are_the_training_inputs(est_settings, model, take, synth):
     assert checked >= 40
 
 
+def test_a_window_reaching_before_the_take_is_padded_as_training_pads(est_settings, take,
+                                                                       synth, tmp_path):
+    """A window longer than the calibration (45 frames back against 30): the first poses'
+    windows reach before the timeline's start; the estimator pads them with its first
+    frame, and the shards pad theirs the same way (``bf.windows(pad_before=)``)."""
+    offs = [-45, -20, -4, 0, 2]
+    s = synthesize(take, synth, "clean")
+    x, y = tiny_onnx.training_windows([s], offs, synth.calibration_s)
+    w, b = tiny_onnx.fit_ridge(x, y, lam=30.0)
+    path = tiny_onnx.write_model(tmp_path / "wide.onnx", w, b, synth.rate_hz, offs)
+    est = Estimator(est_settings.replaced(window_offsets=offs), model=path)
+    est.keep_inputs = True
+    events = list(zip(*replay.sample_events(s, stamps="nominal"), strict=True))
+    outputs = [o for o in feed(est, s, events) if o.has_pose]
+    feats, _ = bf.body_frame_features(s, calibration_s=synth.calibration_s)
+    pad = 45 - round(synth.calibration_s * synth.rate_hz)        # as synth.shards pads
+    win, centres = bf.windows(feats, offs, pad_before=pad)
+    ref = dict(zip(centres.tolist(), win, strict=True))
+    padded = [o for o in outputs if o.padded and o.frame in ref]
+    assert len(padded) >= 10
+    for o in padded + [o for o in outputs if not o.padded][:20]:
+        np.testing.assert_allclose(o.window, ref[o.frame], atol=1e-9)
+
+
 def test_tpose_calibration_and_user_moved(est_settings, model, synth):
     """A held T-pose calibrates sensor-to-bone offsets; moving during it fails, named."""
     from test_sensors import make_take

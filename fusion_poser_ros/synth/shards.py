@@ -108,7 +108,12 @@ def streams_shard(streams: sensors.SensorStreams, settings) -> tuple[dict[str, n
     """Windowed shard arrays of one take's sensor streams (synthesized, or rebuilt from a
     recorded bag by ``ros.bags.export``) and the metadata that comes from the streams."""
     inputs, targets = bf.body_frame_features(streams, calibration_s=settings.calibration_s)
-    stacked, centres = bf.windows(inputs, settings.window_offsets)
+    # A window reaching back further than the calibration is padded for the frames the
+    # estimator poses (from the calibration's end on), as it pads them; shorter windows
+    # (the shipped 15 frames, within the 30 calibration frames) are never padded.
+    calib_frames = int(round(settings.calibration_s * settings.rate_hz))
+    pad = max(0, -min(settings.window_offsets) - calib_frames)
+    stacked, centres = bf.windows(inputs, settings.window_offsets, pad_before=pad)
     heights = posture_height(streams.truth.positions)
     arrays = {
         "inputs": stacked.astype(np.float32),
