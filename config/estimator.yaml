@@ -84,6 +84,7 @@ output_filter:
   order: 1                       # stages in a row, each at order x the cutoff (same lag, less shake)
 threads: 1                       # ONNX Runtime intra-op threads (0: its default)
 # Average the network's pose with its pose of the user's mirror image (left and right
-# swapped, one run of two windows; the network was trained with mirroring).
-# docs/results.md, "Mirror averaging".
-mirror_average: false
+# swapped, one run of two windows; the network was trained with mirroring). Test split,
+# shipped config: source mean 66.5 mm / 12.7 deg against 67.7 / 13.0 without, every lab
+# and the low poses better, jitter -12 % (docs/results.md, "Mirror averaging").
+mirror_average: true

@@ -14,3 +14,7 @@ output_filter:
   min_cutoff_hz: 1.2
   beta: 4.0
   order: 3
+# Mirror averaging (on in estimator.yaml) is off here: on the test split it is worth
+# 0.7 mm and 10 % less jitter for the live ensemble, at one more window per ONNX run
+# (docs/results.md "Mirror averaging", docs/ros.md "Cheap per body").
+mirror_average: false

@@ -41,10 +41,12 @@ def synth():
 def est_settings():
     """The configured estimator, publishing the (tiny) model's pose as it is (no rigid
     skeleton, no output filter): these tests are about inputs, states and eq. 7-11; the
-    skeleton and the filter are test_rigid_body's and test_output_filter's."""
+    skeleton and the filter are test_rigid_body's and test_output_filter's (mirror
+    averaging, on in the shipped config, is tested on its own)."""
     s = load_estimator_settings()
     return s.replaced(skeleton=dataclasses.replace(s.skeleton, positions="network"),
-                      output_filter=dataclasses.replace(s.output_filter, enabled=False))
+                      output_filter=dataclasses.replace(s.output_filter, enabled=False),
+                      mirror_average=False)
 
 
 @pytest.fixture(scope="module")
@@ -687,7 +689,7 @@ def test_mirror_average_gives_the_mirror_image_the_mirrored_pose(streams, synth)
     from fusion_poser_ros import mirror
     from fusion_poser_ros.runtime.model_session import ModelSession
 
-    s = load_estimator_settings()
+    s = load_estimator_settings().replaced(mirror_average=False)
     x, _ = bf.body_frame_features(streams, calibration_s=synth.calibration_s)
     win, _ = bf.windows(x, s.window_offsets)
     picks = win[::max(1, len(win) // 6)][:6]
