@@ -57,8 +57,10 @@ smoothing_alpha: 0.3
 # One rigid skeleton per user (runtime/rigid_body.py): every published form (BodyPose,
 # TF, JointState through robot_description, markers) is FK of the orientations through
 # these bones. positions: fit (P2's rotations, arm and leg bones turned to point at P1's
-# elbows, wrists, knees and ankles), fk (P2's rotations alone) or network (P1/P2 as
-# predicted, not rigid). docs/results.md compares them.
+# elbows, wrists, knees and ankles), directions (the same bones along P1's own bone
+# directions: less angle error and, with a bones_file, less error growth for other
+# proportions, but more MPJPE on new people), fk (P2's rotations alone) or network (P1/P2
+# as predicted, not rigid). docs/results.md compares them.
 skeleton:
   positions: fit
   bones: network                 # without a bone file: the network's reading of the body

@@ -41,12 +41,13 @@ def test_fit_of_a_rigid_pose_is_that_pose(seed):
     p = rb.fk_positions(q, bones, rng.normal(size=3))
     np.testing.assert_allclose(p, skeleton.positions_from_global(q, bones, p[0]), atol=1e-12)
     for every in (False, True):
-        q2, p2 = rb.fit_to_positions(q, p, bones, every_bone=every)
-        np.testing.assert_allclose(p2, p, atol=1e-12)
-        assert rot.angle_between(q2, q).max() < 1e-7
+        for own in (False, True):       # fit, directions
+            q2, p2 = rb.fit_to_positions(q, p, bones, every_bone=every, p1_directions=own)
+            np.testing.assert_allclose(p2, p, atol=1e-12)
+            assert rot.angle_between(q2, q).max() < 1e-7
 
 
-@pytest.mark.parametrize("mode", ["fk", "fit"])
+@pytest.mark.parametrize("mode", ["fk", "fit", "directions"])
 def test_every_mode_gives_the_users_bones_exactly(mode):
     """Any P1/P2 pair (here unrelated random ones, batched) comes out as one skeleton."""
     rng = np.random.default_rng(4)
@@ -85,6 +86,27 @@ def test_fit_points_limb_bones_at_p1_and_keeps_p2s_twist_and_the_rest(every):
         turn = rot.multiply(q[j], rot.conjugate(q2[j]))
         turn_axis = turn[1:] / max(np.linalg.norm(turn[1:]), 1e-15)
         assert abs(turn_axis @ axis) < 1e-6 and abs(turn_axis @ before) < 1e-6, name
+
+
+def test_directions_recover_the_pose_of_a_body_with_other_proportions():
+    """P1 of a body with longer arms and legs than the user's bones (the network's average
+    body against a bone file), P2 exact: ``directions`` gives the true orientations, so
+    the positions are the true pose through the user's bones; ``fit`` aims each forearm
+    and shank from a start joint that the first bone's length has moved, and misses."""
+    rng = np.random.default_rng(9)
+    bones = bm.DEFAULT_BONE_OFFSETS
+    other = bones.copy()
+    for name in ("LeftForeArm", "RightForeArm", "LeftHand", "RightHand"):
+        other[skeleton.JOINT_INDEX[name]] *= 1.15        # upper arm and forearm
+    for name in ("LeftLeg", "RightLeg", "LeftFoot", "RightFoot"):
+        other[skeleton.JOINT_INDEX[name]] *= 1.12        # thigh and shank
+    truth = random_quats(rng, (4, J))
+    p1 = rb.fk_positions(truth, other, rng.normal(size=(4, 3)))
+    q, p = rb.rigid_pose("directions", truth, p1, bones)
+    np.testing.assert_allclose(p, rb.fk_positions(truth, bones, p1[:, 0]), atol=1e-9)
+    assert rot.angle_between(q, truth).max() < 1e-6
+    q_fit, _ = rb.rigid_pose("fit", truth, p1, bones)
+    assert rot.angle_between(q_fit, truth).max() > 1e-3
 
 
 def test_degenerate_targets_keep_p2():

@@ -14,6 +14,11 @@ the user's fixed bones, so every published form is the same skeleton:
   and ankles are, P2 the twist about each bone, the torso, shoulders, head, hands and feet
   (short bones, whose direction from two predicted points is mostly noise), the bones
   their lengths.
+- ``directions``: as ``fit``, but each of those bones takes the direction of P1's own bone
+  (P1's end joint minus P1's start joint) instead of the direction from its fitted start
+  joint. P1 places joints for the average body of the user's height; with the user's own
+  bones (a bone file) a longer upper arm would otherwise aim the forearm at a wrist placed
+  for a shorter arm, so the error of one bone's length bends the next bone.
 
 ``docs/results.md`` measures MPJPE and angle error of each on the validation split.
 """
@@ -27,7 +32,7 @@ import numpy as np
 from .. import rotations as rot
 from .. import skeleton
 
-SKELETON_MODES = ("network", "fk", "fit")
+SKELETON_MODES = ("network", "fk", "fit", "directions")
 
 # Per joint the main child its bone points at (-1: an end segment, orientation kept).
 _MAIN_CHILD = np.array([skeleton.JOINT_INDEX.get(skeleton.MAIN_CHILD.get(j, ""), -1)
@@ -135,8 +140,8 @@ def _fit_stages(kept: frozenset[int]) -> list:
 
 
 def fit_to_positions(orientations: np.ndarray, positions: np.ndarray, bones: np.ndarray,
-                     every_bone: bool = False, kept: frozenset[int] = frozenset()
-                     ) -> tuple[np.ndarray, np.ndarray]:
+                     every_bone: bool = False, kept: frozenset[int] = frozenset(),
+                     p1_directions: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(orientations, positions) of the rigid skeleton nearest P1 in bone direction.
 
     orientations: (..., 21, 4) P2's global orientations; positions: (..., 21, 3) P1's.
@@ -146,7 +151,8 @@ def fit_to_positions(orientations: np.ndarray, positions: np.ndarray, bones: np.
     the direction from the joint's fitted position to P1's main child; children are placed
     through the turned orientation. A bone whose target is too short (or exactly
     opposite) keeps P2's direction. Joints in ``kept`` are never turned (a bone whose IMU
-    measures its orientation: ``skeleton.measured``).
+    measures its orientation: ``skeleton.measured``). ``p1_directions``: the direction is
+    P1's own bone, from P1's position of the joint (mode ``directions``).
     """
     q = np.array(orientations, dtype=np.float64)
     p1 = np.asarray(positions, dtype=np.float64)
@@ -157,7 +163,8 @@ def fit_to_positions(orientations: np.ndarray, positions: np.ndarray, bones: np.
     stages = _ALL_STAGES if every_bone else _fit_stages(frozenset(kept))
     for turned, main, main_row, kids, kid_row, parents in stages:
         # d[main_row] is the turned joint's bone as P2 (and earlier stages) have it.
-        turn = _turn_between(d[..., main_row, :], p1[..., main, :] - out[..., turned, :])
+        start = p1 if p1_directions else out
+        turn = _turn_between(d[..., main_row, :], p1[..., main, :] - start[..., turned, :])
         q[..., turned, :] = rot.multiply(turn, q[..., turned, :])
         d[..., kid_row, :] = rot.rotate(q[..., parents, :], bones[kids])
         out = hips + _sum_offsets(d)
@@ -173,6 +180,7 @@ def rigid_pose(mode: str, orientations: np.ndarray, positions: np.ndarray,
         return orientations, positions
     if mode == "fk":
         return orientations, fk_positions(orientations, bones, positions[..., 0, :])
-    if mode == "fit":
-        return fit_to_positions(orientations, positions, bones, kept=kept)
+    if mode in ("fit", "directions"):
+        return fit_to_positions(orientations, positions, bones, kept=kept,
+                                p1_directions=mode == "directions")
     raise ValueError(f"unknown skeleton mode {mode!r} (expected one of {SKELETON_MODES})")

@@ -105,7 +105,7 @@ class InputSettings:
 class SkeletonSettings:
     """How the published skeleton is made one rigid body (``runtime.rigid_body``)."""
 
-    positions: str = "fit"               # network | fk | fit (rigid_body.SKELETON_MODES)
+    positions: str = "fit"      # network | fk | fit | directions (rigid_body.SKELETON_MODES)
     # Where the user's bones come from without a bone file: "network", the median bones of
     # the network's poses over the calibration frames (its reading of this body);
     # "standing_height", the default skeleton scaled to the calibrated standing height.
