@@ -47,6 +47,7 @@ loss:                   # weights of the three mean squared errors
   positions: 1.0        # joint distance^2 (m^2), 21 joints
   root_velocity: 0.05   # (m/s)^2
   rotations: 0.05       # squared Frobenius distance of rotation matrices
+  distance: squared     # euclidean: each distance unsquared (the position term is MPJPE)
 
 augment:
   mirror: 0.5           # probability of a left-right mirrored window

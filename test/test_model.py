@@ -56,6 +56,36 @@ def test_variant_shapes_and_training_step(variant):
     assert grads and all(torch.isfinite(g).all() for g in grads)
 
 
+def test_loss_distances_are_the_squared_and_the_plain_errors():
+    """Every joint off by 3 cm, the velocity by 0.4 m/s, each rotation by a known Frobenius
+    distance: the squared loss holds the squares, the euclidean one the distances (the
+    position term is then the MPJPE of these joints); a zero error has finite gradients."""
+    g = torch.Generator().manual_seed(3)
+    truth = {"positions": torch.randn(4, 21, 3, generator=g),
+             "root_velocity": torch.randn(4, 2, generator=g),
+             "rotations": torch.eye(3).expand(4, 21, 3, 3)}
+    off = torch.nn.functional.normalize(torch.randn(4, 21, 3, generator=g), dim=-1) * 0.03
+    v_off = torch.nn.functional.normalize(torch.randn(4, 2, generator=g), dim=-1) * 0.4
+    turn = torch.from_numpy(rot.to_matrix(rot.from_axis_angle([0.0, 0.0, 1.0], 0.5))).float()
+    frob = float(torch.linalg.norm(turn - torch.eye(3)))
+    pred = (truth["positions"] + off, truth["root_velocity"] + v_off,
+            turn.expand(4, 21, 3, 3))
+    w = S.LossWeights(positions=1.0, root_velocity=10.0, rotations=100.0)
+    for distance, f in (("squared", lambda e: e * e), ("euclidean", lambda e: e)):
+        w.distance = distance
+        total, parts = losses(pred, truth, S.TrainSettings(loss=w))
+        assert parts["positions"] == pytest.approx(f(0.03), rel=1e-4)
+        assert parts["root_velocity"] == pytest.approx(f(0.4), rel=1e-4)
+        assert parts["rotations"] == pytest.approx(f(frob), rel=1e-4)
+        assert float(total) == pytest.approx(f(0.03) + 10 * f(0.4) + 100 * f(frob), rel=1e-4)
+        exact = tuple(t.clone().requires_grad_(True) for t in
+                      (truth["positions"], truth["root_velocity"], truth["rotations"]))
+        losses(exact, truth, S.TrainSettings(loss=w))[0].backward()
+        assert all(torch.isfinite(t.grad).all() for t in exact)
+    with pytest.raises(ConfigError, match="loss.distance"):
+        S.TrainSettings(loss=S.LossWeights(distance="cubic")).check("train.yaml")
+
+
 def test_low_latency_lookahead_and_ablation_inputs():
     ll = build_model(S.TrainSettings(variant="low_latency", model=SMALL), STORED)
     assert max(ll.window_offsets) <= 1 and max(0, max(ll.window_offsets)) / 30.0 <= 0.034

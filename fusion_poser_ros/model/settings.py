@@ -132,15 +132,28 @@ class ModelSettings:
             raise config.ConfigError(f"{where}.dropout: must be in [0, 1)")
 
 
+LOSS_DISTANCES = ("squared", "euclidean")
+
+
 @dataclass
 class LossWeights:
     """loss = positions * mean squared joint distance (m^2, 21 joints)
     + root_velocity * mean squared velocity error ((m/s)^2)
-    + rotations * mean squared Frobenius distance of the rotation matrices (21 joints)."""
+    + rotations * mean squared Frobenius distance of the rotation matrices (21 joints).
+
+    ``distance: euclidean`` takes each distance unsquared (m, m/s, Frobenius): the position
+    term is then the MPJPE the evaluation reports, and a large error pulls no harder than a
+    small one."""
 
     positions: float = 1.0
     root_velocity: float = 0.05
     rotations: float = 0.05
+    distance: str = "squared"         # squared | euclidean
+
+    def check(self, where: str) -> None:
+        if self.distance not in LOSS_DISTANCES:
+            raise config.ConfigError(f"{where}.distance: one of {LOSS_DISTANCES}, got "
+                                     f"{self.distance!r}")
 
 
 @dataclass
@@ -219,6 +232,7 @@ class TrainSettings:
         if not 0.0 <= self.augment.mirror <= 1.0:
             raise config.ConfigError(f"{where}.augment.mirror: a probability in [0, 1]")
         self.sampling.check(f"{where}.sampling")
+        self.loss.check(f"{where}.loss")
         offs = self.window_offsets
         if offs is not None and (0 not in offs or sorted(set(offs)) != list(offs)):
             raise config.ConfigError(f"{where}.window_offsets: strictly increasing frame "

@@ -131,10 +131,14 @@ class WeightedEpochSampler:
 def losses(pred: tuple[torch.Tensor, torch.Tensor, torch.Tensor], batch: dict,
            settings: TrainSettings) -> tuple[torch.Tensor, dict[str, float]]:
     pos, vel, rot = pred
-    l_pos = ((pos - batch["positions"]) ** 2).sum(-1).mean()
-    l_vel = ((vel - batch["root_velocity"]) ** 2).sum(-1).mean()
-    l_rot = ((rot - batch["rotations"]) ** 2).sum((-1, -2)).mean()
     w = settings.loss
+    d = [((pos - batch["positions"]) ** 2).sum(-1),            # squared distances
+         ((vel - batch["root_velocity"]) ** 2).sum(-1),
+         ((rot - batch["rotations"]) ** 2).sum((-1, -2))]
+    if w.distance == "euclidean":
+        # eps inside the root: a zero error has no direction, and sqrt'(0) is infinite.
+        d = [torch.sqrt(x + 1e-12) for x in d]
+    l_pos, l_vel, l_rot = (x.mean() for x in d)
     total = w.positions * l_pos + w.root_velocity * l_vel + w.rotations * l_rot
     return total, {"positions": l_pos.item(), "root_velocity": l_vel.item(),
                    "rotations": l_rot.item()}
