@@ -1,6 +1,7 @@
 """Model speed: ONNX Runtime latency per window, batch throughput, training throughput.
 
     .venv/bin/python benchmarks/bench_model.py [--variant low_latency] [--ckpt A.pt B.pt]
+        [--ensemble 3]
 
 Measures the default variant of config/train.yaml and one chosen variant side by side in
 one run, on this machine:
@@ -9,6 +10,10 @@ one run, on this machine:
 - batch throughput (frames/s): batches of --batch windows, one thread and all threads.
 - training throughput (windows/s): forward + backward + Adam step on batches of the
   config's batch size, torch on --train-threads threads.
+- with --ensemble N: latency of an N-member ensemble of each variant as ``export.Ensemble``
+  (every member its own operations) and as ``grouped_ensemble.GroupedEnsemble`` (what
+  ``fusion-poser export A B C`` writes), one window and two (mirror averaging),
+  alternating in rounds so that both see the same machine.
 Weights do not change the timing: without --ckpt the networks are freshly initialised
 from the config. Numbers only; nothing is asserted.
 """
@@ -28,6 +33,7 @@ import torch
 
 from fusion_poser_ros.model import export as E
 from fusion_poser_ros.model import settings as S
+from fusion_poser_ros.model.grouped_ensemble import GroupedEnsemble
 from fusion_poser_ros.model.networks import build_model, count_parameters
 from fusion_poser_ros.model.train import losses, model_from_checkpoint
 
@@ -93,6 +99,36 @@ def train_throughput(model, settings, steps: int, threads: int) -> float:
     return bs / float(np.median(times))
 
 
+def ensemble_latency(name: str, config: Path, members: int, runs: int, rounds: int,
+                     tmp: str) -> None:
+    """Plain against grouped ensemble, batch 1 and 2, alternating rounds; prints a table."""
+    import onnx
+
+    nets = []
+    for k in range(members):
+        settings = S.load_settings(config, {"variant": name, "seed": k})
+        torch.manual_seed(k)
+        nets.append(build_model(settings, STORED).eval())
+    sessions = {}
+    for kind, model in (("plain", E.Ensemble(nets)), ("grouped", GroupedEnsemble(nets))):
+        path = Path(tmp) / f"{name}_{kind}.onnx"
+        path.write_bytes(E.to_onnx_bytes(model))
+        sessions[kind] = (E.onnx_session(path, threads=1),
+                          len(onnx.load(str(path)).graph.node))
+    times: dict[tuple[str, int], list[tuple[float, float]]] = {}
+    for _ in range(rounds):
+        for kind, (sess, _n) in sessions.items():
+            for batch in (1, 2):
+                times.setdefault((kind, batch), []).append(
+                    latency(sess, _feeds(nets[0], batch), runs))
+    print(f"\n{name}, ensemble of {members}: ONNX Runtime latency p50 / p99 ms (1 thread), "
+          f"{rounds} alternating rounds")
+    for kind, (_sess, n_nodes) in sessions.items():
+        cells = ["; ".join(f"{a:.3f} / {b:.3f}" for a, b in times[(kind, batch)])
+                 for batch in (1, 2)]
+        print(f"  {kind:8s} {n_nodes:5d} nodes   1 window: {cells[0]}   2 windows: {cells[1]}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--config", type=Path, default=S.DEFAULT_PATH)
@@ -103,6 +139,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--train-steps", type=int, default=10)
     ap.add_argument("--train-threads", type=int, default=1)
+    ap.add_argument("--ensemble", type=int, default=0,
+                    help="also time an ensemble of this many members, plain and grouped")
+    ap.add_argument("--rounds", type=int, default=3, help="alternating rounds (--ensemble)")
     args = ap.parse_args(argv)
 
     default = S.load_settings(args.config).variant
@@ -134,6 +173,11 @@ def main(argv: list[str] | None = None) -> int:
     print("".ljust(width) + "".join(v.rjust(16) for v in rows))
     for i, label in enumerate(labels):
         print(label.ljust(width) + "".join(r[i].rjust(16) for r in rows.values()))
+    if args.ensemble > 1:
+        with tempfile.TemporaryDirectory() as tmp:
+            for name in names:
+                ensemble_latency(name, args.config, args.ensemble, args.runs // 2,
+                                 args.rounds, tmp)
     return 0
 
 

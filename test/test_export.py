@@ -142,6 +142,10 @@ def test_an_ensemble_is_the_mean_of_its_members(trained, shards, tmp_path):
     meta = E.export([trained, second / "last.pt"], path)
     assert [m["seed"] for m in meta["ensemble"]] == [0, 1]
     assert load_metadata(path)["ensemble"][1]["checkpoint"] == "run2/last.pt"
+    import onnx       # written grouped: the members' ConvLSTMs are one grouped convolution
+    groups = {a.i for n in onnx.load(str(path)).graph.node if n.op_type == "Conv"
+              for a in n.attribute if a.name == "group"}
+    assert groups == {2}
     a, _ = T.model_from_checkpoint(trained)
     b, _ = T.model_from_checkpoint(second / "last.pt")
     ws = D.load_windows(shards, ["val"], a.window_offsets, "validation")

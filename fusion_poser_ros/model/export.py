@@ -27,6 +27,7 @@ import torch
 
 from .. import bodyframe, model_metadata, skeleton
 from ..atomic import write_atomic
+from .grouped_ensemble import GroupedEnsemble, groupable
 from .networks import NUM_FEATURES, NUM_JOINTS, PoseNet
 from .train import load_checkpoint, model_from_checkpoint
 
@@ -156,7 +157,7 @@ def example_inputs(model: PoseNet, batch: int = 2) -> tuple[torch.Tensor, ...]:
     return (x,)
 
 
-def to_onnx_bytes(model: PoseNet | Ensemble) -> bytes:
+def to_onnx_bytes(model: PoseNet | Ensemble | GroupedEnsemble) -> bytes:
     """The model as ONNX (no metadata): TorchScript-based exporter, opset ``OPSET``."""
     model = model.eval()
     args = example_inputs(model)
@@ -203,8 +204,8 @@ def store_half(proto) -> int:
     return done
 
 
-def export_model(model: PoseNet | Ensemble, metadata: dict, out_path: str | Path,
-                 half: bool = False) -> Path:
+def export_model(model: PoseNet | Ensemble | GroupedEnsemble, metadata: dict,
+                 out_path: str | Path, half: bool = False) -> Path:
     """Write ``model`` with ``metadata`` to ``out_path`` atomically; returns the path.
     ``half``: large weights stored as float16 (``store_half``; recorded in the metadata)."""
     import onnx
@@ -225,16 +226,19 @@ def export_model(model: PoseNet | Ensemble, metadata: dict, out_path: str | Path
 
 
 def export(ckpt: str | Path | list, out_path: str | Path, half: bool = False) -> dict:
-    """Export checkpoint ``ckpt`` (or several: an ``Ensemble`` of them) to ONNX at
-    ``out_path``; returns the metadata written (the first checkpoint's, and with several
-    an ``ensemble`` entry naming each member's run and validation)."""
+    """Export checkpoint ``ckpt`` (or several: an ``Ensemble`` of them, grouped where the
+    variant allows) to ONNX at ``out_path``; returns the metadata written (the first
+    checkpoint's, and with several an ``ensemble`` entry naming each member's run and
+    validation)."""
     paths = list(ckpt) if isinstance(ckpt, (list, tuple)) else [ckpt]
     loaded = [load_checkpoint(p) for p in paths]
     models = [model_from_checkpoint(c)[0] for c in loaded]
     if len({c["variant"] for c in loaded}) > 1:
         raise ValueError(f"ensemble members of different variants: "
                          f"{sorted({c['variant'] for c in loaded})}")
-    model = models[0] if len(models) == 1 else Ensemble(models)
+    model: PoseNet | Ensemble | GroupedEnsemble = models[0]
+    if len(models) > 1:   # the same function; grouped, ONNX Runtime runs it faster
+        model = Ensemble(models) if groupable(models) else GroupedEnsemble(models)
     meta = build_metadata(models[0], loaded[0])
     if len(models) > 1:
         meta["ensemble"] = [{"checkpoint": Path(p).parent.name + "/" + Path(p).name,
