@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import torch
 from conftest import make_bandai_shards
@@ -104,8 +105,11 @@ print(m["variant"], m["window_offsets"][-1], sorted(m["inputs"]))
     bad.write_bytes(b"\xff\xff\xff garbage")
     with pytest.raises(MetadataError, match="bad.onnx"):
         load_metadata(bad)
-    with pytest.raises(ValueError, match="not a fusion_poser checkpoint|readable"):
+    with pytest.raises(ValueError, match="bad.onnx: cannot rebuild its networks: not an ONNX"):
         E.export(bad, tmp_path / "x.onnx")
+    (tmp_path / "bad.pt").write_bytes(b"\xff\xff\xff garbage")
+    with pytest.raises(ValueError, match="bad.pt: not a readable checkpoint"):
+        E.export(tmp_path / "bad.pt", tmp_path / "x.onnx")
 
 
 @pytest.mark.parametrize("variant", ["fc", "conv_rnn", "birnn", "only_current", "non_head",
@@ -142,7 +146,9 @@ def test_an_ensemble_is_the_mean_of_its_members(trained, shards, tmp_path):
     meta = E.export([trained, second / "last.pt"], path)
     assert [m["seed"] for m in meta["ensemble"]] == [0, 1]
     assert load_metadata(path)["ensemble"][1]["checkpoint"] == "run2/last.pt"
-    import onnx       # written grouped: the members' ConvLSTMs are one grouped convolution
+    import onnx
+
+    # written grouped: the members' ConvLSTMs are one grouped convolution
     groups = {a.i for n in onnx.load(str(path)).graph.node if n.op_type == "Conv"
               for a in n.attribute if a.name == "group"}
     assert groups == {2}
@@ -165,3 +171,54 @@ def test_an_ensemble_is_the_mean_of_its_members(trained, shards, tmp_path):
     mean0 = ((ra + rb) / 2)[..., :, 0].numpy()
     np.testing.assert_allclose(r[..., :, 0], mean0 / np.linalg.norm(mean0, axis=-1,
                                                                    keepdims=True), atol=1e-5)
+
+
+def test_an_exported_ensemble_gives_back_its_networks_and_grows(trained, shards, tmp_path):
+    """Checkpoints -> ONNX -> the same networks (float16 storage: the weights' rounding
+    only); exporting that file with a third checkpoint writes the ensemble of all three."""
+    import onnx
+
+    from fusion_poser_ros.model.onnx_members import members_from_onnx
+
+    runs = []
+    for seed in (1, 2):
+        out = tmp_path / f"run{seed}"
+        T.run(S.DEFAULT_PATH, dict(TINY, data_dir=str(shards), out_dir=str(out), epochs=1,
+                                   seed=seed), quiet=True)
+        runs.append(out / "last.pt")
+    nets = [T.model_from_checkpoint(p)[0] for p in (trained, runs[0], runs[1])]
+    for half in (False, True):
+        path = tmp_path / f"two_{half}.onnx"
+        E.export([trained, runs[0]], path, half=half)
+        back, meta = members_from_onnx(path)
+        assert len(back) == 2 and [e["seed"] for e in meta["ensemble"]] == [0, 1]
+        for b, n in zip(back, nets, strict=False):
+            for (k, v), w in zip(b.state_dict().items(), n.state_dict().values(),
+                                 strict=True):
+                torch.testing.assert_close(v, w, atol=0 if not half else 2e-3,
+                                           rtol=0 if not half else 1e-3, msg=k)
+    grown = tmp_path / "three.onnx"
+    meta = E.export([tmp_path / "two_False.onnx", runs[1]], grown)
+    assert [e["seed"] for e in meta["ensemble"]] == [0, 1, 2]
+    assert meta["ensemble"][2]["checkpoint"] == "run2/last.pt"
+    args = E.example_inputs(nets[0], batch=3)
+    got = E.onnx_session(grown).run(None, {"inputs": args[0].numpy(),
+                                           "standing_height": args[1].numpy()})
+    with torch.no_grad():
+        want = E.Ensemble(nets)(*args)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g, w.numpy(), atol=TOL)
+    # A graph that computes something else than its weights say is refused, by name.
+    proto = onnx.load(str(grown))
+    next(n for n in proto.graph.node if n.op_type == "Sigmoid").op_type = "Tanh"
+    onnx.save(proto, str(tmp_path / "edited.onnx"))
+    with pytest.raises(ValueError, match="edited.onnx: the rebuilt networks differ"):
+        members_from_onnx(tmp_path / "edited.onnx")
+
+
+def test_the_shipped_low_latency_ensemble_rebuilds():
+    from fusion_poser_ros.model.onnx_members import members_from_onnx
+    from fusion_poser_ros.paths import REPO_ROOT
+
+    members, meta = members_from_onnx(REPO_ROOT / "models" / "fusion_poser_low_latency.onnx")
+    assert len(members) == len(meta["ensemble"]) == 3          # parity checked inside

@@ -95,8 +95,9 @@ def add_train_parser(sub) -> argparse.ArgumentParser:
 def add_export_parser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser("export", help="checkpoint -> ONNX model with metadata")
     p.add_argument("checkpoint", type=Path, nargs="+",
-                   help="best.pt or last.pt of a training run; several: one model, their "
-                        "mean (an ensemble)")
+                   help="best.pt or last.pt of a training run, or a model exported by "
+                        "this command (its networks are rebuilt); several: one model, "
+                        "their mean (an ensemble)")
     p.add_argument("--out", type=Path, default=Path("model.onnx"))
     p.add_argument("--half", action="store_true",
                    help="store the weights as float16 (half the file; computed in float32)")

@@ -225,25 +225,53 @@ def export_model(model: PoseNet | Ensemble | GroupedEnsemble, metadata: dict,
     return write_atomic(out_path, proto.SerializeToString())
 
 
+def _member_sources(paths: list) -> tuple[list[PoseNet], list[dict], dict]:
+    """(networks, their ensemble entries, the first source's metadata) of checkpoints and
+    exported models (``onnx_members``: an ensemble's members are each an entry)."""
+    from .onnx_members import members_from_onnx
+
+    models: list[PoseNet] = []
+    entries: list[dict] = []
+    base: dict | None = None
+    for p in paths:
+        p = Path(p)
+        if p.suffix == ".onnx":
+            ms, meta = members_from_onnx(p)
+            models += ms
+            cfg = meta["training"]["config"]
+            entries += meta.get("ensemble") or [{
+                "checkpoint": f"{Path(cfg.get('out_dir') or '?').name} (from {p.name})",
+                "seed": cfg.get("seed"), "best_val": meta["training"].get("best_val")}]
+            if base is None:
+                base = {k: v for k, v in meta.items()
+                        if k not in ("ensemble", "weights_storage")}
+        else:
+            c = load_checkpoint(p)
+            models.append(model_from_checkpoint(c)[0])
+            entries.append({"checkpoint": p.parent.name + "/" + p.name,
+                            "seed": c["config"].get("seed"), "best_val": c.get("best")})
+            if base is None:
+                base = build_metadata(models[-1], c)
+    assert base is not None
+    return models, entries, base
+
+
 def export(ckpt: str | Path | list, out_path: str | Path, half: bool = False) -> dict:
     """Export checkpoint ``ckpt`` (or several: an ``Ensemble`` of them, grouped where the
     variant allows) to ONNX at ``out_path``; returns the metadata written (the first
-    checkpoint's, and with several an ``ensemble`` entry naming each member's run and
-    validation)."""
+    source's, and with several an ``ensemble`` entry naming each member's run and
+    validation). A source may also be a model this project exported: its networks are
+    rebuilt (``onnx_members``), so an ensemble can be written again or grown."""
     paths = list(ckpt) if isinstance(ckpt, (list, tuple)) else [ckpt]
-    loaded = [load_checkpoint(p) for p in paths]
-    models = [model_from_checkpoint(c)[0] for c in loaded]
-    if len({c["variant"] for c in loaded}) > 1:
+    models, entries, meta = _member_sources(paths)
+    if len({m.variant for m in models}) > 1:
         raise ValueError(f"ensemble members of different variants: "
-                         f"{sorted({c['variant'] for c in loaded})}")
+                         f"{sorted({m.variant for m in models})}")
     model: PoseNet | Ensemble | GroupedEnsemble = models[0]
     if len(models) > 1:   # the same function; grouped, ONNX Runtime runs it faster
         model = Ensemble(models) if groupable(models) else GroupedEnsemble(models)
-    meta = build_metadata(models[0], loaded[0])
-    if len(models) > 1:
-        meta["ensemble"] = [{"checkpoint": Path(p).parent.name + "/" + Path(p).name,
-                             "seed": c["config"].get("seed"), "best_val": c.get("best")}
-                            for p, c in zip(paths, loaded, strict=True)]
+        meta["ensemble"] = entries
+    meta["exported_at"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     if half:
         meta["weights_storage"] = HALF_NOTE
     export_model(model, meta, out_path, half=half)

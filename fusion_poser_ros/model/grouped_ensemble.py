@@ -79,8 +79,10 @@ class GroupedEnsemble(nn.Module):
         self.uses_standing_height = first.uses_standing_height
         self.p2_reads_p1 = first.p2_reads_p1
         self.hidden = first.encoder.hidden
-        self.register_buffer("in_mean", torch.stack([m.in_mean for m in members]))
-        self.register_buffer("in_std", torch.stack([m.in_std for m in members]))
+        # (M, 1, 1, F): used as they are, so the graph keeps them under these names
+        # (onnx_members reads them back).
+        self.register_buffer("in_mean", torch.stack([m.in_mean for m in members])[:, None, None])
+        self.register_buffer("in_std", torch.stack([m.in_std for m in members])[:, None, None])
         self.register_buffer("embed_joints", first.embed_joints.clone())
         self.x2g = _grouped_conv([m.encoder.x2g for m in members])
         self.h2g = _grouped_conv([m.encoder.h2g for m in members])
@@ -118,7 +120,7 @@ class GroupedEnsemble(nn.Module):
                 raise ValueError("this model needs standing_height (B, 1)")
             inputs = torch.cat([inputs[..., :1] / standing_height.reshape(-1, 1, 1),
                                 inputs[..., 1:]], dim=-1)
-        x = (inputs.unsqueeze(0) - self.in_mean[:, None, None]) / self.in_std[:, None, None]
+        x = (inputs.unsqueeze(0) - self.in_mean) / self.in_std
         head = x[..., 0:1]                                         # (M, B, W, 1)
         per = x[..., 1:].reshape(m, -1, w, NUM_IMUS, PER_IMU)
         quats = per[..., :4]
