@@ -65,3 +65,25 @@ def test_what_cannot_be_grouped_is_named():
     assert "differ" in groupable(_members("fusion_poser", 1) + _members("low_latency", 1))
     with pytest.raises(ValueError, match="cannot group"):
         GroupedEnsemble(_members("birnn", 2))
+
+
+def test_half_storage_rounds_what_the_plain_file_rounds():
+    """float16 storage (export --half) of the grouped graph keeps float32 every stacked
+    tensor of which one member is small (its biases), as a plain file keeps each member's:
+    the two files compute the same to float32 precision."""
+    import onnx
+
+    members = _members("fusion_poser", 3, head_hidden=128)     # 384 stacked bias values
+    grouped = GroupedEnsemble(members)
+    files = []
+    for model, keep in ((E.Ensemble(members), frozenset()),
+                        (grouped, grouped.small_per_member(E.HALF_MIN_ELEMENTS))):
+        proto = onnx.load_model_from_string(E.to_onnx_bytes(model))
+        assert E.store_half(proto, keep) > 0
+        files.append(proto.SerializeToString())
+    assert "model.p1_head.1" in grouped.small_per_member(E.HALF_MIN_ELEMENTS)
+    args = _args(members[0], 16)
+    feeds = {"inputs": args[0].numpy(), "standing_height": args[1].numpy()}
+    plain, got = (E.onnx_session(f).run(None, feeds) for f in files)
+    for p, g in zip(plain, got, strict=True):
+        np.testing.assert_allclose(g, p, atol=2e-5)

@@ -176,11 +176,11 @@ HALF_MIN_ELEMENTS = 256     # smaller tensors (biases, normalisation) stay float
 HALF_NOTE = "float16 (computed in float32)"     # metadata weights_storage of such a file
 
 
-def store_half(proto) -> int:
+def store_half(proto, keep: frozenset[str] = frozenset()) -> int:
     """Store the graph's large float32 weights as float16, each read through a Cast back to
     float32: the file halves, and ONNX Runtime folds the casts when it opens the model, so
     it computes in float32 as before (only the weights' rounding, ~5e-4 relative, changes).
-    Returns how many tensors were converted."""
+    Initializers named in ``keep`` stay float32. Returns how many tensors were converted."""
     import onnx
     from onnx import TensorProto, numpy_helper
 
@@ -190,7 +190,8 @@ def store_half(proto) -> int:
         if init.data_type != TensorProto.FLOAT:
             continue
         w = numpy_helper.to_array(init)
-        if w.size < HALF_MIN_ELEMENTS or np.abs(w).max(initial=0.0) >= 6.0e4:
+        if (w.size < HALF_MIN_ELEMENTS or np.abs(w).max(initial=0.0) >= 6.0e4
+                or init.name in keep):
             continue
         name = init.name
         init.CopyFrom(numpy_helper.from_array(w.astype(np.float16), name + "__half"))
@@ -212,7 +213,9 @@ def export_model(model: PoseNet | Ensemble | GroupedEnsemble, metadata: dict,
 
     proto = onnx.load_model_from_string(to_onnx_bytes(model))
     if half:
-        store_half(proto)
+        # A grouped ensemble's stacked biases stay float32 as each member's own would.
+        store_half(proto, model.small_per_member(HALF_MIN_ELEMENTS)
+                   if isinstance(model, GroupedEnsemble) else frozenset())
         metadata = dict(metadata, weights_storage=HALF_NOTE)
     proto.producer_name = "fusion_poser_ros"
     proto.doc_string = (f"Fusion Poser ({metadata['variant']}): 6 IMUs + head tracker -> "

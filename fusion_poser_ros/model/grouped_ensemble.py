@@ -93,6 +93,16 @@ class GroupedEnsemble(nn.Module):
             self.p2_head = _stack_mlp([m.p2_head for m in members])
         self.eval()
 
+    def small_per_member(self, elements: int) -> frozenset[str]:
+        """Graph names of the stacked tensors of which one member holds fewer than
+        ``elements`` (its biases, normalisation): ``export.store_half`` keeps such small
+        tensors float32 in a single network, so the grouped file keeps them too and
+        computes what the members' own files do."""
+        named = list(self.named_parameters()) + list(self.named_buffers())
+        return frozenset(f"model.{name}" for name, t in named
+                         if not name.startswith(("rnns.", "p2_rnns.", "embed_joints"))
+                         and t.numel() // self.members < elements)
+
     def _convlstm(self, imu: torch.Tensor) -> torch.Tensor:
         """(M, B, W, N, C) -> (M, B, W, H * N): every member's ConvLSTM at once."""
         m, w, n, c = imu.shape[0], imu.shape[2], imu.shape[3], imu.shape[4]
