@@ -15,7 +15,16 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .networks import NUM_IMUS, NUM_JOINTS, PER_IMU, ConvLSTM, PoseNet, rotation_6d_to_matrix
+from .networks import (
+    NUM_IMUS,
+    NUM_JOINTS,
+    PER_IMU,
+    ConvLSTM,
+    PoseNet,
+    lstm_cell,
+    rotation_6d_to_matrix,
+    scale_head_height,
+)
 
 
 def _stack_mlp(mlps: list[nn.Sequential]) -> nn.ParameterList:
@@ -115,10 +124,7 @@ class GroupedEnsemble(nn.Module):
             g = gx[:, t]
             if h is not None:
                 g = g + self.h2g(h.reshape(-1, m * h_dim, n)).reshape(-1, m, 4, h_dim, n)
-            i, f, o, u = g.unbind(2)
-            i, o, u = torch.sigmoid(i), torch.sigmoid(o), torch.tanh(u)
-            c_state = i * u if c_state is None else torch.sigmoid(f) * c_state + i * u
-            h = o * torch.tanh(c_state)
+            h, c_state = lstm_cell(*g.unbind(2), c_state)
             outs.append(h.reshape(-1, m, h_dim * n))
         return torch.stack(outs, dim=2).transpose(0, 1)
 
@@ -128,8 +134,7 @@ class GroupedEnsemble(nn.Module):
         if self.uses_standing_height:
             if standing_height is None:
                 raise ValueError("this model needs standing_height (B, 1)")
-            inputs = torch.cat([inputs[..., :1] / standing_height.reshape(-1, 1, 1),
-                                inputs[..., 1:]], dim=-1)
+            inputs = scale_head_height(inputs, standing_height)
         x = (inputs.unsqueeze(0) - self.in_mean) / self.in_std
         head = x[..., 0:1]                                         # (M, B, W, 1)
         per = x[..., 1:].reshape(m, -1, w, NUM_IMUS, PER_IMU)

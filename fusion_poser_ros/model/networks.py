@@ -62,6 +62,21 @@ def rotation_6d_to_matrix(r6: torch.Tensor) -> torch.Tensor:
     return torch.stack([b1, b2, b3], dim=-1)
 
 
+def lstm_cell(i: torch.Tensor, f: torch.Tensor, o: torch.Tensor, u: torch.Tensor,
+              c_prev: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """One LSTM step from its gates' pre-activations: (h, c). c_prev None is the first
+    step (c_0 = 0, so no zero tensors are needed and the batch stays dynamic)."""
+    i, o, u = torch.sigmoid(i), torch.sigmoid(o), torch.tanh(u)
+    c = i * u if c_prev is None else torch.sigmoid(f) * c_prev + i * u
+    return o * torch.tanh(c), c
+
+
+def scale_head_height(inputs: torch.Tensor, standing_height: torch.Tensor) -> torch.Tensor:
+    """Raw features with head height as a fraction of the standing height (B, 1)."""
+    return torch.cat([inputs[..., :1] / standing_height.reshape(-1, 1, 1), inputs[..., 1:]],
+                     dim=-1)
+
+
 class ConvLSTM(nn.Module):
     """ConvLSTM (Shi et al. 2015) over time, with 1-D convolutions across the IMU axis.
 
@@ -85,11 +100,7 @@ class ConvLSTM(nn.Module):
         outs = []
         for t in range(w):  # W is the window length: a constant, unrolled on export
             g = gx[:, t] if h is None else gx[:, t] + self.h2g(h)
-            i, f, o, u = g.chunk(4, dim=1)
-            i, o, u = torch.sigmoid(i), torch.sigmoid(o), torch.tanh(u)
-            # c_0 = h_0 = 0, so the first step needs no zero tensors (batch stays dynamic).
-            c_state = i * u if c_state is None else torch.sigmoid(f) * c_state + i * u
-            h = o * torch.tanh(c_state)
+            h, c_state = lstm_cell(*g.chunk(4, dim=1), c_state)
             outs.append(h.flatten(1))
         return torch.stack(outs, dim=1)
 
@@ -195,8 +206,7 @@ class PoseNet(nn.Module):
             return inputs
         if standing_height is None:
             raise ValueError("this model needs standing_height (B, 1)")
-        head = inputs[..., :1] / standing_height.reshape(-1, 1, 1)
-        return torch.cat([head, inputs[..., 1:]], dim=-1)
+        return scale_head_height(inputs, standing_height)
 
     def set_normalization(self, mean: torch.Tensor, std: torch.Tensor) -> None:
         self.in_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
