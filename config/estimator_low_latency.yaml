@@ -7,7 +7,11 @@
 # (fusion-poser live, live.launch.py) uses it; the demo and eval take either (--model,
 # --estimator-config). Only what differs is here.
 extends: estimator.yaml
-model: ../models/fusion_poser_low_latency.onnx
+# The ensemble with int8 LSTM weights (`fusion-poser export
+# models/fusion_poser_low_latency.onnx --int8 --half`): live, ONNX Runtime 1.2-1.6 ms a
+# pose instead of 1.9-2.1; on the test split the same figures to 0.1 mm / 0.1 deg
+# (docs/results.md "Speed"). The float16-stored file stays the ensemble's source.
+model: ../models/fusion_poser_low_latency_int8.onnx
 window_offsets: [-15, -10, -7, -4, -2, -1, 0]   # the model's (its metadata must agree)
 output_filter:
   enabled: true

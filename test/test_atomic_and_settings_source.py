@@ -53,7 +53,7 @@ def test_a_settings_file_extends_another_naming_only_what_differs(tmp_path):
     low = load_estimator_settings(DEFAULT_PATH.parent / "estimator_low_latency.yaml")
     base = load_estimator_settings()
     assert low.window_offsets == [-15, -10, -7, -4, -2, -1, 0]
-    assert low.model_path().name == "fusion_poser_low_latency.onnx"
+    assert low.model_path().name == "fusion_poser_low_latency_int8.onnx"
     assert low.sites == base.sites and low.skeleton == base.skeleton
     assert low.output_filter.enabled and not base.output_filter.enabled
     assert low.output_filter.d_cutoff_hz == base.output_filter.d_cutoff_hz   # merged key by key

@@ -222,3 +222,61 @@ def test_the_shipped_low_latency_ensemble_rebuilds():
 
     members, meta = members_from_onnx(REPO_ROOT / "models" / "fusion_poser_low_latency.onnx")
     assert len(members) == len(meta["ensemble"]) == 3          # parity checked inside
+
+
+def test_int8_lstms_keep_the_outputs_and_are_refused_as_a_source(trained, shards, tmp_path):
+    """--int8: every LSTM becomes ONNX Runtime's DynamicQuantizeLSTM (int8 weights); on
+    real windows the outputs stay near the float model's, and the file says so. Its
+    networks cannot be rebuilt exactly, so using it as an export source is refused."""
+    from fusion_poser_ros.model.int8_lstm import INT8_NOTE, QUANTIZED_OP
+    from fusion_poser_ros.model.onnx_members import members_from_onnx
+
+    full, small = tmp_path / "full.onnx", tmp_path / "int8.onnx"
+    E.export(trained, full)
+    meta = E.export(trained, small, int8=True, half=True)
+    assert meta["weights_storage"].startswith(INT8_NOTE) and "float16" in meta["weights_storage"]
+    import onnx
+    ops = [n.op_type for n in onnx.load(str(small)).graph.node]
+    assert QUANTIZED_OP in ops and "LSTM" not in ops
+    # (How near the outputs stay is the shipped ensemble's test below: this network has
+    # hardly trained, and int8 rounding of its near-random weights moves its joints by
+    # cm, where a trained member's move by ~1-2 mm.)
+    model, _ = T.model_from_checkpoint(trained)
+    ws = D.load_windows(shards, ["val"], model.window_offsets, "validation")
+    feeds = {"inputs": ws.inputs[:64].numpy(),
+             "standing_height": ws.standing_height[:64].numpy().reshape(-1, 1)}
+    a = E.onnx_session(full).run(None, feeds)
+    b = E.onnx_session(small).run(None, feeds)
+    err = np.linalg.norm(a[0] - b[0], axis=-1)
+    assert np.isfinite(b[0]).all() and 0 < err.mean() < 0.2
+    with pytest.raises(ValueError, match="int8.onnx"):
+        members_from_onnx(small)
+
+
+def test_the_shipped_live_model_is_the_low_latency_ensemble_in_int8(shards):
+    """models/fusion_poser_low_latency_int8.onnx (the live default) is the shipped
+    low-latency ensemble with int8 LSTMs: on real windows its joints are within a few mm
+    of the float16-stored file's, its rotations ~2 deg (validation and test: the same
+    figures to 0.2 mm and 0.1 deg per lab)."""
+    from fusion_poser_ros.model.int8_lstm import INT8_NOTE
+    from fusion_poser_ros.paths import REPO_ROOT
+    from fusion_poser_ros.runtime.settings import load_estimator_settings
+
+    live = load_estimator_settings(REPO_ROOT / "config" / "estimator_low_latency.yaml")
+    small = REPO_ROOT / "models" / "fusion_poser_low_latency_int8.onnx"
+    full = REPO_ROOT / "models" / "fusion_poser_low_latency.onnx"
+    assert live.model_path().resolve() == small.resolve()
+    ms, mf = load_metadata(small), load_metadata(full)
+    assert ms["weights_storage"].startswith(INT8_NOTE)
+    assert [e["checkpoint"] for e in ms["ensemble"]] == [e["checkpoint"] for e in mf["ensemble"]]
+    assert ms["window_offsets"] == mf["window_offsets"]
+    ws = D.load_windows(shards, ["train", "val"], mf["window_offsets"], "windows")
+    pick = np.linspace(0, len(ws.inputs) - 1, 200).astype(int)
+    feeds = {"inputs": ws.inputs[pick].numpy(),
+             "standing_height": ws.standing_height[pick].numpy().reshape(-1, 1)}
+    a = E.onnx_session(full).run(None, feeds)
+    b = E.onnx_session(small).run(None, feeds)
+    err = np.linalg.norm(a[0] - b[0], axis=-1)              # m, (200, 21)
+    assert 0 < np.median(err) < 0.003 and err.max() < 0.03, (np.median(err), err.max())
+    turn = np.arccos(np.clip((np.einsum("...ij,...ij->...", a[2], b[2]) - 1) / 2, -1, 1))
+    assert np.degrees(np.median(turn)) < 3.0, np.degrees(np.median(turn))   # ~1.8 deg

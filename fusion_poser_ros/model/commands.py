@@ -59,13 +59,14 @@ def cmd_export(args: argparse.Namespace) -> int:
         from .export import export
     except ImportError as e:
         raise SystemExit(f"{TORCH_MISSING} ({e})") from None
-    meta = export(args.checkpoint, args.out, half=args.half)
+    meta = export(args.checkpoint, args.out, half=args.half, int8=args.int8)
     members = f" (an ensemble of {len(meta['ensemble'])})" if "ensemble" in meta else ""
     print(f"wrote {args.out}: variant {meta['variant']}{members}, window "
           f"{meta['window_offsets']} "
           f"at {meta['rate_hz']:g} Hz (lookahead {meta['lookahead_s'] * 1000:.0f} ms), "
           f"inputs {', '.join(meta['inputs'])}"
-          + (f"; weights stored as {meta['weights_storage']}" if args.half else ""))
+          + (f"; weights stored as {meta['weights_storage']}"
+             if "weights_storage" in meta else ""))
     return 0
 
 
@@ -101,5 +102,8 @@ def add_export_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("model.onnx"))
     p.add_argument("--half", action="store_true",
                    help="store the weights as float16 (half the file; computed in float32)")
+    p.add_argument("--int8", action="store_true",
+                   help="the LSTMs' weights as int8 (ONNX Runtime dynamic quantisation: "
+                        "faster live, per pose; the rest as --half says)")
     p.set_defaults(func=cmd_export)
     return p

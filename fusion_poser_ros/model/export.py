@@ -28,6 +28,7 @@ import torch
 from .. import bodyframe, model_metadata, skeleton
 from ..atomic import write_atomic
 from .grouped_ensemble import GroupedEnsemble, groupable
+from .int8_lstm import INT8_NOTE, quantize_lstms
 from .networks import NUM_FEATURES, NUM_JOINTS, PoseNet
 from .train import load_checkpoint, model_from_checkpoint
 
@@ -206,17 +207,27 @@ def store_half(proto, keep: frozenset[str] = frozenset()) -> int:
 
 
 def export_model(model: PoseNet | Ensemble | GroupedEnsemble, metadata: dict,
-                 out_path: str | Path, half: bool = False) -> Path:
+                 out_path: str | Path, half: bool = False, int8: bool = False) -> Path:
     """Write ``model`` with ``metadata`` to ``out_path`` atomically; returns the path.
-    ``half``: large weights stored as float16 (``store_half``; recorded in the metadata)."""
+    ``half``: large weights stored as float16 (``store_half``); ``int8``: the LSTMs' as
+    int8 (``int8_lstm``), before ``half`` applies to the rest. Both recorded in the
+    metadata (``weights_storage``)."""
     import onnx
 
     proto = onnx.load_model_from_string(to_onnx_bytes(model))
+    metadata = dict(metadata)
+    metadata.pop("weights_storage", None)
+    notes = []
+    if int8:
+        proto = quantize_lstms(proto)
+        notes.append(INT8_NOTE)
     if half:
         # A grouped ensemble's stacked biases stay float32 as each member's own would.
         store_half(proto, model.small_per_member(HALF_MIN_ELEMENTS)
                    if isinstance(model, GroupedEnsemble) else frozenset())
-        metadata = dict(metadata, weights_storage=HALF_NOTE)
+        notes.append(HALF_NOTE if not int8 else "the rest " + HALF_NOTE)
+    if notes:
+        metadata["weights_storage"] = "; ".join(notes)
     proto.producer_name = "fusion_poser_ros"
     proto.doc_string = (f"Fusion Poser ({metadata['variant']}): 6 IMUs + head tracker -> "
                         f"body-frame pose. Metadata key '{model_metadata.METADATA_KEY}'.")
@@ -259,7 +270,8 @@ def _member_sources(paths: list) -> tuple[list[PoseNet], list[dict], dict]:
     return models, entries, base
 
 
-def export(ckpt: str | Path | list, out_path: str | Path, half: bool = False) -> dict:
+def export(ckpt: str | Path | list, out_path: str | Path, half: bool = False,
+           int8: bool = False) -> dict:
     """Export checkpoint ``ckpt`` (or several: an ``Ensemble`` of them, grouped where the
     variant allows) to ONNX at ``out_path``; returns the metadata written (the first
     source's, and with several an ``ensemble`` entry naming each member's run and
@@ -275,10 +287,8 @@ def export(ckpt: str | Path | list, out_path: str | Path, half: bool = False) ->
         model = Ensemble(models) if groupable(models) else GroupedEnsemble(models)
         meta["ensemble"] = entries
     meta["exported_at"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-    if half:
-        meta["weights_storage"] = HALF_NOTE
-    export_model(model, meta, out_path, half=half)
-    return meta
+    export_model(model, meta, out_path, half=half, int8=int8)
+    return model_metadata.load_metadata(out_path)
 
 
 def onnx_session(model: str | Path | bytes, threads: int = 1):

@@ -106,6 +106,9 @@ def members_from_onnx(path: str | Path) -> tuple[list[PoseNet], dict]:
     path = Path(path)
     try:
         meta = model_metadata.load_metadata(path)
+        if "int8" in str(meta.get("weights_storage", "")):
+            raise ValueError("its LSTM weights are int8 (export --int8), not the networks' "
+                             "own: export from the float model it was made from")
         proto = onnx.load(str(path))
         settings = from_plain(meta["training"]["config"], f"{path}: training config")
         n = max(1, len(meta.get("ensemble") or []))
