@@ -244,14 +244,11 @@ class Estimator:
             return False
         stamp, q, a = sample
         a_max = self.settings.inputs.max_acceleration_mps2
-        if np.abs(a).max() > a_max or float(a @ a) > a_max * a_max:
+        if math.hypot(*a) > a_max:
             return s.reject("out_of_range")
         if kind not in ("specific_force", "free"):
             return s.reject("bad_kind")
-        value = np.empty(8)
-        value[:3] = a
-        value[3:7] = q
-        value[7] = 1.0 if kind == "specific_force" else 0.0
+        value = np.array(a + q + [1.0 if kind == "specific_force" else 0.0])
         return self._accept(k, stamp, value, t0)
 
     def _parse(self, s, stamp, orientation_wxyz, vector):
@@ -273,11 +270,7 @@ class Estimator:
         if sample is None:
             return False
         stamp, q, p = sample
-        value = np.empty(8)
-        value[:3] = p
-        value[3:7] = q
-        value[7] = 0.0
-        return self._accept(TRACKER, stamp, value, t0)
+        return self._accept(TRACKER, stamp, np.array(p + q + [0.0]), t0)
 
     def tick(self, now: float) -> None:
         """Tell the estimator the time (stamps' clock) when inputs may be silent.

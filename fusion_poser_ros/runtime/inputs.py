@@ -10,32 +10,39 @@ import numpy as np
 from .. import rotations as rot
 
 
-def unit_norm(q: np.ndarray, tolerance: float) -> float | None:
+def unit_norm(q, tolerance: float) -> float | None:
     """|q| if within ``tolerance`` of 1 (a unit quaternion up to rounding), else None."""
-    if np.abs(q).max() > 1.0 + tolerance:       # also keeps q @ q from overflowing
-        return None
-    norm = math.sqrt(float(q @ q))
+    norm = math.hypot(*q)           # (no overflow for huge components: they fail the check)
     return norm if abs(norm - 1.0) <= tolerance else None
 
 
+def _floats(values, n: int) -> list[float]:
+    """The ``n`` numbers of ``values`` (any nesting) as floats; ValueError if not ``n``."""
+    flat = np.asarray(values, dtype=np.float64).ravel()
+    if flat.size != n:
+        raise ValueError(f"{flat.size} values, not {n}")
+    return flat.tolist()
+
+
 def parse_sample(stamp, orientation_wxyz, vector, tolerance: float
-                 ) -> tuple[float, np.ndarray, np.ndarray] | str:
+                 ) -> tuple[float, list[float], list[float]] | str:
     """(stamp, unit quaternion, 3-vector) of one sample, or the reason it is rejected
-    (a ``SampleStream.reject`` key): the checks every input shares."""
+    (a ``SampleStream.reject`` key): the checks every input shares. Python floats, not
+    arrays: ~430 samples a second per body, where numpy's per-call cost was most of it."""
     try:
         stamp = float(stamp)
-        q = np.array(orientation_wxyz, dtype=np.float64).reshape(4)
-        v = np.array(vector, dtype=np.float64).reshape(3)
+        q = _floats(orientation_wxyz, 4)
+        v = _floats(vector, 3)
     except (TypeError, ValueError):
         return "non_finite"
     if not math.isfinite(stamp):
         return "bad_stamp"
-    if not (np.isfinite(q).all() and np.isfinite(v).all()):
+    if not all(map(math.isfinite, q + v)):
         return "non_finite"
     norm = unit_norm(q, tolerance)
     if norm is None:
         return "non_unit_quaternion"
-    return stamp, q / norm, v
+    return stamp, [c / norm for c in q], v
 
 
 def free_acceleration(q: np.ndarray, specific_force: np.ndarray, gravity: float) -> np.ndarray:
