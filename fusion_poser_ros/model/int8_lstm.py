@@ -1,13 +1,13 @@
 """LSTM weights stored and multiplied as int8: `fusion-poser export --int8`.
 
 Live, one pose every 33 ms, ONNX Runtime takes about twice as long per run as in a tight
-loop (the weights and code are out of the caches by the next run: 1.3-2.0 against 0.86
+loop (the weights and code are out of the caches by the next run: 1.9-2.1 against 0.86
 ms for the low-latency ensemble on this VM). The LSTMs hold 88 % of its weights; as int8
 (ONNX Runtime's dynamic quantisation: ``DynamicQuantizeLSTM``, activations quantised per
-run) there is a quarter as much to read and the products are integer: 0.9-1.25 ms paced,
+run) there is a quarter as much to read and the products are integer: 1.2-1.6 ms paced,
 0.62 in a loop. Per tensor, not per channel (per channel was 1.9 mm worse on validation,
 per tensor the same as float32 to 0.2 mm per lab), and the MatMuls of the heads stay float
-(quantising them too cost 0.7 mm and saved nothing): docs/results.md "Speed".
+(quantising them too cost 0.7 mm): docs/results.md "Speed".
 """
 
 from __future__ import annotations
