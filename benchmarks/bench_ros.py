@@ -69,8 +69,7 @@ def rig(take: str, bodies: list[str], seconds: float) -> int:
     from sensor_msgs.msg import Imu
 
     from fusion_poser_ros.mocap.sources import resolve_take
-    from fusion_poser_ros.ros import conversions as cv
-    from fusion_poser_ros.ros import topics
+    from fusion_poser_ros.ros import topics, wire
     from fusion_poser_ros.synth.playback import TRACKER, live_events
     from fusion_poser_ros.synth.settings import load_settings
 
@@ -118,12 +117,13 @@ def rig(take: str, bodies: list[str], seconds: float) -> int:
             stamp = base + t
             late.append(time.monotonic() - wall0 - t)
             for row in pubs:
+                # As the serial drivers and the mocap player publish: serialized bytes.
                 if s < TRACKER:
-                    row[s].publish(cv.imu_message(stamp, topics.imu_frame(ev.sites[s]),
-                                                  ev.orientation[i], ev.vector[i]))
+                    row[s].publish(wire.imu_message(stamp, topics.imu_frame(ev.sites[s]),
+                                                    ev.orientation[i], ev.vector[i]))
                 else:
-                    row[s].publish(cv.pose_stamped(stamp, topics.TRACKING_FRAME, ev.vector[i],
-                                                   ev.orientation[i]))
+                    row[s].publish(wire.pose_stamped_message(
+                        stamp, topics.TRACKING_FRAME, ev.vector[i], ev.orientation[i]))
         k += 1
 
 

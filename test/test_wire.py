@@ -150,3 +150,46 @@ def test_tf_bytes_are_the_message_conversions_builds(count):
     got = deserialize_message(wire.tf_message(stamp, rows), TFMessage)
     assert got == ref          # (not the bytes: rclpy leaves its padding uninitialised)
     assert len(got.transforms) == count
+
+
+@pytest.mark.parametrize("n", range(0, 9))
+def test_imu_bytes_are_the_message_conversions_builds(n):
+    """The sensors' messages as the drivers and the mocap player publish them: every
+    frame_id padding, known and unknown covariances, with and without angular velocity."""
+    rng = np.random.default_rng(200 + n)
+    frame_id = "imu_left_wrist"[:n + 5]
+    stamp = float(rng.uniform(0, 2e9))
+    q, a = rng.normal(size=4), rng.normal(size=3) * 20
+    for extra in ({}, {"orientation_variance": 1e-4, "acceleration_variance": 0.04},
+                  {"angular_velocity": rng.normal(size=3),
+                   "acceleration_variance": rng.normal(size=9).tolist(),
+                   "angular_velocity_variance": 2e-3}):
+        ref = cv.imu_message(stamp, frame_id, q, a, **extra)
+        got = deserialize_message(wire.imu_message(stamp, frame_id, q, a, **extra), Imu)
+        assert got == ref, extra
+        assert wire.imu(wire.imu_message(stamp, frame_id, q, a, **extra)).stamp == \
+            cv.from_imu(ref)[0]
+
+
+@pytest.mark.parametrize("n", [0, 3, 8, 11])
+def test_pose_stamped_bytes_are_the_message_conversions_builds(n):
+    from geometry_msgs.msg import PoseStamped
+
+    rng = np.random.default_rng(300 + n)
+    frame_id = "tracking_frame"[:n]
+    p, q = rng.normal(size=3), rng.normal(size=4)
+    ref = cv.pose_stamped(1765987654.123456789, frame_id, p, q)
+    got = deserialize_message(wire.pose_stamped_message(1765987654.123456789, frame_id, p, q),
+                              PoseStamped)
+    assert got == ref
+
+
+def test_written_stamps_and_shapes_are_checked_as_conversions_checks_them():
+    with pytest.raises(ValueError, match="negative stamp -1"):
+        wire.imu_message(-1.0, "imu_head", [1, 0, 0, 0], [0, 0, 9.8])
+    with pytest.raises(ValueError, match="negative stamp -2"):
+        wire.pose_stamped_message(-2.0, "tracking", [0, 0, 0], [1, 0, 0, 0])
+    with pytest.raises(ValueError):
+        wire.imu_message(1.0, "imu_head", [1, 0, 0], [0, 0, 9.8])
+    with pytest.raises(ValueError, match="9 values"):
+        wire.imu_message(1.0, "imu_head", [1, 0, 0, 0], [0, 0, 9.8], orientation_variance=[1, 2])

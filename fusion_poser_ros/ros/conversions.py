@@ -26,12 +26,18 @@ from std_msgs.msg import Header
 # --------------------------------------------------------------------------- time
 
 
-def to_time(t: float) -> Time:
-    """Seconds (>= 0) as builtin_interfaces/Time (nanoseconds rounded)."""
+def stamp_parts(t: float) -> tuple[int, int]:
+    """Seconds (>= 0) as builtin_interfaces/Time's (sec, nanosec), nanoseconds rounded."""
     ns = int(round(float(t) * 1e9))
     if ns < 0:
         raise ValueError(f"negative stamp {t} s cannot be a builtin_interfaces/Time")
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+def to_time(t: float) -> Time:
+    """Seconds (>= 0) as builtin_interfaces/Time (nanoseconds rounded)."""
+    sec, nanosec = stamp_parts(t)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def from_time(stamp) -> float:
@@ -75,7 +81,11 @@ def from_xyz(v) -> np.ndarray:
 # --------------------------------------------------------------------------- sensor_msgs/Imu
 
 
-def _covariance(value: float | Sequence[float] | None) -> list[float]:
+# REP-145: a covariance whose first element is -1 says the field holds no data.
+NO_DATA_COVARIANCE = (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def covariance(value: float | Sequence[float] | None) -> list[float]:
     """A REP-145 covariance from a variance (diagonal), nine values, or None (unknown: zeros)."""
     if value is None:
         return [0.0] * 9
@@ -99,16 +109,14 @@ def imu_message(t: float, frame_id: str, orientation_wxyz, linear_acceleration,
     """
     msg = Imu(header=header(t, frame_id))
     msg.orientation = to_quaternion(orientation_wxyz)
-    msg.orientation_covariance = _covariance(orientation_variance)
+    msg.orientation_covariance = covariance(orientation_variance)
     msg.linear_acceleration = to_vector3(linear_acceleration)
-    msg.linear_acceleration_covariance = _covariance(acceleration_variance)
+    msg.linear_acceleration_covariance = covariance(acceleration_variance)
     if angular_velocity is None:
-        cov = [0.0] * 9
-        cov[0] = -1.0
-        msg.angular_velocity_covariance = cov
+        msg.angular_velocity_covariance = list(NO_DATA_COVARIANCE)
     else:
         msg.angular_velocity = to_vector3(angular_velocity)
-        msg.angular_velocity_covariance = _covariance(angular_velocity_variance)
+        msg.angular_velocity_covariance = covariance(angular_velocity_variance)
     return msg
 
 

@@ -35,7 +35,6 @@ from sensor_msgs.msg import Imu
 from tf2_msgs.msg import TFMessage
 
 from .. import skeleton
-from . import conversions as cv
 from . import markers, topics, wire
 from .parameters import ParameterSpec, declare_checked
 from .spinning import run_node
@@ -228,11 +227,11 @@ class MocapPlayerNode(Node):
         assert ev is not None
         if kind < TRACKER:
             site = ev.sites[kind]
-            self.pub_imu[site].publish(cv.imu_message(stamp, topics.imu_frame(site),
-                                                      ev.orientation[i], ev.vector[i]))
+            self.pub_imu[site].publish(wire.imu_message(stamp, topics.imu_frame(site),
+                                                        ev.orientation[i], ev.vector[i]))
         elif kind == TRACKER:
-            self.pub_head.publish(cv.pose_stamped(stamp, self.frame, ev.vector[i],
-                                                  ev.orientation[i]))
+            self.pub_head.publish(wire.pose_stamped_message(stamp, self.frame, ev.vector[i],
+                                                            ev.orientation[i]))
         else:
             truth = ev.truth
             tfs = [(self.frame, self.gt_prefix + name, truth.positions[i, j],

@@ -17,8 +17,9 @@ node never exits on port or data errors. ``~/status`` (diagnostic_msgs/Diagnosti
 1 Hz) carries the port state, the parser's counters and the fitted clock.
 
 Stamps are ROS time mapped from each sample's sensor clock (``drivers.clock``); messages
-are built by ``ros.conversions.imu_message`` only. Free acceleration (Xsens) is published as
-specific force (``drivers.samples.as_specific_force``).
+are written by ``ros.wire.imu_message`` only (serialized: the message
+``ros.conversions.imu_message`` builds, at a fifth of its cost). Free acceleration (Xsens)
+is published as specific force (``drivers.samples.as_specific_force``).
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ from ..drivers import make_parser, settings
 from ..drivers.clock import SensorClock
 from ..drivers.samples import ImuSample, as_specific_force
 from ..drivers.settings import DriverSettings, driver_from_dict, load_live_settings
-from . import conversions
+from . import wire
 from .parameters import ParameterSpec, declare_checked
 
 DEFAULT_NODE_NAME = "serial_driver"
@@ -249,7 +250,7 @@ class SerialDriverNode(Node):
             with self._lock:
                 stamp = self.clock_map.stamp(sample.sensor_time_s, arrival)
         pub, frame = out
-        msg = conversions.imu_message(
+        msg = wire.imu_message(
             stamp, frame, sample.orientation_wxyz,
             as_specific_force(sample, self.settings.gravity_mps2),
             orientation_variance=self._orientation_var,

@@ -6,7 +6,9 @@ builds a Python object per message (its constructor checks every field in Python
 that cost more of the input thread than the estimator's own per-sample work
 (docs/ros.md, "Cheap per body"). The subscriptions take the raw bytes instead, and this
 module reads the few fields the estimator uses with one ``numpy.frombuffer``; BodyPose
-(21 joints) and the TF of each pose go out as bytes written here for the same reason.
+(21 joints) and the TF of each pose go out as bytes written here for the same reason, and
+so do the sensors' messages where the serial drivers and the mocap player publish them
+(~75 us a message as an object, ~15 as bytes, on the same cores as the estimator).
 
 Plain CDR (XCDR1, what rmw_fastrtps and rmw_cyclonedds put on the wire for ROS 2 types):
 a 4-byte encapsulation header (0x00 0x01 little endian, 0x00 0x00 big endian), then the
@@ -26,7 +28,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 
 from .. import skeleton
-from .conversions import from_imu, from_pose_stamped, to_time
+from .conversions import NO_DATA_COVARIANCE, covariance, from_imu, from_pose_stamped, stamp_parts
 
 _ENDIAN = {b"\x00\x01": "<", b"\x00\x00": ">"}   # plain CDR little / big endian
 _HEADER = 4                                          # the encapsulation header
@@ -111,7 +113,7 @@ def pose_stamped(data: bytes) -> Stamped:
     return _read(data, "geometry_msgs/PoseStamped", 7, 3, 0, by_rclpy)   # position, orientation
 
 
-# --------------------------------------------------------------------------- BodyPose out
+# --------------------------------------------------------------------------- messages out
 
 
 class _Writer:
@@ -151,9 +153,8 @@ def body_pose(estimate, body_id: str, frame_id: str) -> bytes:
     """fusion_poser_ros/BodyPose of a ``runtime.PoseEstimate``, serialized: the same
     message as ``conversions.body_pose_message`` (a test holds them equal), for 1/15 of
     its cost (Python message objects are built field by field)."""
-    t = to_time(estimate.stamp)
     w = _Writer()
-    w.pack("<iI", t.sec, t.nanosec)
+    w.pack("<iI", *stamp_parts(estimate.stamp))
     w.string(frame_id)
     w.string(str(body_id))
     w.pack("<B", int(estimate.state))
@@ -174,15 +175,51 @@ def body_pose(estimate, body_id: str, frame_id: str) -> bytes:
     return bytes(w.buf)
 
 
+def _header_out(stamp: float, frame_id: str) -> _Writer:
+    w = _Writer()
+    w.pack("<iI", *stamp_parts(stamp))
+    w.string(frame_id)
+    w.align(8)
+    return w
+
+
+def imu_message(stamp: float, frame_id: str, orientation_wxyz, linear_acceleration,
+                angular_velocity=None, orientation_variance=None,
+                acceleration_variance=None, angular_velocity_variance=None) -> bytes:
+    """sensor_msgs/Imu, serialized: the message ``conversions.imu_message`` builds from the
+    same arguments (a test holds them equal), for a fifth of its cost."""
+    w = _header_out(stamp, frame_id)
+    w_, x, y, z = np.asarray(orientation_wxyz, dtype=np.float64).reshape(4).tolist()
+    if angular_velocity is None:
+        gyro, gyro_cov = [0.0, 0.0, 0.0], list(NO_DATA_COVARIANCE)
+    else:
+        gyro = np.asarray(angular_velocity, dtype=np.float64).reshape(3).tolist()
+        gyro_cov = covariance(angular_velocity_variance)
+    acc = np.asarray(linear_acceleration, dtype=np.float64).reshape(3).tolist()
+    w.buf += struct.pack("<37d", x, y, z, w_, *covariance(orientation_variance), *gyro,
+                         *gyro_cov, *acc, *covariance(acceleration_variance))
+    return bytes(w.buf)
+
+
+def pose_stamped_message(stamp: float, frame_id: str, position, orientation_wxyz) -> bytes:
+    """geometry_msgs/PoseStamped, serialized: the message ``conversions.pose_stamped``
+    builds (a test holds them equal)."""
+    w = _header_out(stamp, frame_id)
+    p = np.asarray(position, dtype=np.float64).reshape(3).tolist()
+    qw, qx, qy, qz = np.asarray(orientation_wxyz, dtype=np.float64).reshape(4).tolist()
+    w.buf += struct.pack("<7d", *p, qx, qy, qz, qw)
+    return bytes(w.buf)
+
+
 def tf_message(stamp: float, transforms) -> bytes:
     """tf2_msgs/TFMessage, serialized: ``transforms`` (parent, child, translation (3,),
     rotation (w, x, y, z)) all at ``stamp``; the message ``conversions.transform`` builds
     (a test holds them equal), without a Python object per field."""
-    t = to_time(stamp)
+    sec, nanosec = stamp_parts(stamp)
     w = _Writer()
     w.pack("<I", len(transforms))
     for parent, child, translation, rotation in transforms:
-        w.pack("<iI", t.sec, t.nanosec)
+        w.pack("<iI", sec, nanosec)
         w.string(parent)
         w.string(child)
         q = np.asarray(rotation, dtype=np.float64).reshape(4)
