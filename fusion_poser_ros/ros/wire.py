@@ -189,14 +189,14 @@ def imu_message(stamp: float, frame_id: str, orientation_wxyz, linear_accelerati
     """sensor_msgs/Imu, serialized: the message ``conversions.imu_message`` builds from the
     same arguments (a test holds them equal), for a fifth of its cost."""
     w = _header_out(stamp, frame_id)
-    w_, x, y, z = np.asarray(orientation_wxyz, dtype=np.float64).reshape(4).tolist()
+    qw, qx, qy, qz = np.asarray(orientation_wxyz, dtype=np.float64).reshape(4).tolist()
     if angular_velocity is None:
         gyro, gyro_cov = [0.0, 0.0, 0.0], list(NO_DATA_COVARIANCE)
     else:
         gyro = np.asarray(angular_velocity, dtype=np.float64).reshape(3).tolist()
         gyro_cov = covariance(angular_velocity_variance)
     acc = np.asarray(linear_acceleration, dtype=np.float64).reshape(3).tolist()
-    w.buf += struct.pack("<37d", x, y, z, w_, *covariance(orientation_variance), *gyro,
+    w.buf += struct.pack("<37d", qx, qy, qz, qw, *covariance(orientation_variance), *gyro,
                          *gyro_cov, *acc, *covariance(acceleration_variance))
     return bytes(w.buf)
 
