@@ -224,3 +224,25 @@ def test_other_bones_move_the_truth_and_are_named(first_run, model, data_folder,
     for bad, says in (("wings=1.1", "wings"), ("legs", "GROUP=FACTOR"), ("legs=9", "0.5")):
         assert report.main(["--model", str(model), "--data", str(only), "--out",
                             str(tmp_path / "x"), "--bones", bad]) == 2, says
+
+
+def test_blanked_inputs_change_the_figures_and_are_named(first_run, model, data_folder,
+                                                         tmp_path):
+    _, out = first_run
+    base = json.loads((out / "report" / "metrics.json").read_text())
+    only = tmp_path / "bow"
+    only.mkdir()
+    shutil.copy(data_folder / BOW, only / BOW)
+    rc = report.main(["--model", str(model), "--split", "test", "--data", str(only),
+                      "--out", str(tmp_path / "b"), "--no-plots",
+                      "--blank", "head_height, left_wrist"])
+    assert rc == 0
+    doc = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert doc["eval"]["blank"] == ["head_height", "left_wrist"]
+    assert doc["eval"]["fingerprint"] != base["eval"]["fingerprint"]
+    assert "Network inputs held neutral: head_height, left_wrist." in \
+        (tmp_path / "b" / "report.md").read_text()
+    bow = next(t for t in base["takes"] if t["take_id"].startswith("bandai1/"))
+    assert doc["takes"][0]["mpjpe_mm"] != pytest.approx(bow["mpjpe_mm"], rel=1e-3)
+    assert report.main(["--model", str(model), "--data", str(only), "--out",
+                        str(tmp_path / "x"), "--blank", "left_hand"]) == 2

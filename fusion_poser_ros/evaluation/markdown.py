@@ -150,6 +150,13 @@ def _estimator_line(e: dict) -> str:
     sk, f = st.get("skeleton", {}), st.get("output_filter", {})
     filt = (f"on, {f.get('min_cutoff_hz')} Hz / {f.get('beta')}, {f.get('order', 1)} "
             f"stage(s)" if f.get("enabled") else "off")
-    return (f"Estimator: `{Path(e['estimator_config']).name}`; skeleton positions "
+    line = (f"Estimator: `{Path(e['estimator_config']).name}`; skeleton positions "
             f"`{sk.get('positions')}`, bones `{sk.get('bones')}`, measured "
             f"{list(sk.get('measured', []))}; output filter {filt}.")
+    # A diagnosis run says so where its figures are read.
+    if e.get("bones"):
+        line += " Every take on other bones: " + ", ".join(
+            f"{k} x{v:g}" for k, v in e["bones"].items()) + "."
+    if e.get("blank"):
+        line += " Network inputs held neutral: " + ", ".join(e["blank"]) + "."
+    return line

@@ -61,6 +61,7 @@ class EvalOptions:
     json_path: Path | None = None         # a copy of metrics.json
     bones: dict[str, float] | None = None  # every take on other bones (body_shape factors)
     user_bones: str = "config"            # the rigid skeleton's bones: config | take
+    blank: tuple[str, ...] = ()           # input groups held neutral (input_blanking)
     quiet: bool = False
 
 
@@ -75,6 +76,13 @@ def bone_factors(bones: dict[str, float] | None) -> tuple[tuple[str, float], ...
         if not 0.5 <= v <= 2.0:
             raise ValueError(f"--bones {k}={v}: a factor between 0.5 and 2")
     return tuple(sorted((k, float(v)) for k, v in bones.items()))
+
+
+def blank_groups(groups) -> tuple[str, ...]:
+    """Checked ``--blank`` groups, in the order given (an unknown one: ValueError naming it)."""
+    from ..runtime.input_blanking import InputBlanking
+
+    return InputBlanking(tuple(groups)).groups
 
 
 def parse_bones(text: str | None) -> dict[str, float] | None:
@@ -114,7 +122,8 @@ def evaluate(options: EvalOptions) -> dict:
                      synth_config=str(o.synth_config) if o.synth_config else None,
                      estimator_config=str(o.estimator_config) if o.estimator_config else None,
                      joint_map=str(o.joint_map) if o.joint_map else None,
-                     bones=bone_factors(o.bones), user_bones=o.user_bones)
+                     bones=bone_factors(o.bones), user_bones=o.user_bones,
+                     blank=blank_groups(o.blank))
     info = {"model": model_summary(model)}          # also refuses a file without metadata
     check_model_fits(cfg)                           # once, not once per take
     refs = select_refs(o.split, o.data, o.limit, o.takes)
@@ -138,7 +147,7 @@ def evaluate(options: EvalOptions) -> dict:
         "takes_selected": len(refs), "out": str(out), "resumed": resumed,
         "failed": len(failures), "calibrate": cfg.calibrate, "stamps": cfg.stamps,
         "fingerprint": fingerprint(cfg), "standing": o.standing,
-        "bones": dict(cfg.bones), "user_bones": cfg.user_bones,
+        "bones": dict(cfg.bones), "user_bones": cfg.user_bones, "blank": list(cfg.blank),
         # Which estimator produced these figures, as read (an ``extends`` chain resolved):
         # the skeleton mode and the filter change every number, so a report says them.
         "estimator_config": str(o.estimator_config or est_settings.DEFAULT_PATH),
@@ -216,6 +225,10 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--bones", metavar="GROUP=F,...", help="every take on other bones: "
                    "factors of size, legs, feet, hips, torso, head, shoulders, arms "
                    "(e.g. legs=1.12): error growth for other body proportions")
+    p.add_argument("--blank", metavar="GROUP,...", help="hold these network inputs "
+                   "neutral: head_height, orientations, accelerations, a site (head, "
+                   "pelvis, left_wrist, ...) or SITE.orientation / SITE.acceleration: what "
+                   "the network gets from each input")
     p.add_argument("--user-bones", choices=("config", "take"), default="config",
                    help="bones of the rigid skeleton: as the estimator config says "
                    "(skeleton.bones: measured at calibration), or each take's own (a user "
@@ -232,7 +245,8 @@ def run_args(args: argparse.Namespace) -> int:
         joint_map=args.joint_map, limit=args.limit, takes=args.takes, standing=args.standing,
         seed=args.seed, jobs=args.jobs, plots=not args.no_plots, synth_config=args.config,
         estimator_config=args.estimator_config, json_path=args.json,
-        user_bones=args.user_bones)
+        user_bones=args.user_bones,
+        blank=tuple(g.strip() for g in (args.blank or "").split(",") if g.strip()))
     try:
         options.bones = parse_bones(args.bones)
         doc = evaluate(options)

@@ -63,6 +63,9 @@ class EvalConfig:
     # (skeleton.bones: measured at calibration), "take" the take's own skeleton (a user
     # who measured their bones: the estimator's bones_file).
     user_bones: str = "config"
+    # Input groups the network gets held neutral (runtime/input_blanking.py): what it
+    # gets from each input.
+    blank: tuple[str, ...] = ()
 
 
 def _file_digest(path: str | None) -> str | None:
@@ -83,7 +86,7 @@ def _settings_digest(path: str | None) -> str:
 def fingerprint(cfg: EvalConfig) -> str:
     from ..config import CONFIG_DIR
 
-    blob = {
+    blob: dict[str, object] = {
         "v": CACHE_VERSION, "model": _file_digest(cfg.model), "noise": cfg.noise,
         "seed": cfg.seed, "stamps": cfg.stamps, "calibrate": cfg.calibrate,
         "synth": _file_digest(cfg.synth_config or str(CONFIG_DIR / "synth.yaml")),
@@ -95,6 +98,8 @@ def fingerprint(cfg: EvalConfig) -> str:
         blob["bones"] = [[k, v] for k, v in cfg.bones]
     if cfg.user_bones != "config":
         blob["user_bones"] = cfg.user_bones
+    if cfg.blank:
+        blob["blank"] = list(cfg.blank)
     return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -204,6 +209,10 @@ def evaluate_take(ref, cfg: EvalConfig) -> tuple[dict, dict]:
             est_settings.calibration, standing_height_m=standing))
     est = Estimator(est_settings, model=cfg.model,
                     bones=take.offsets if cfg.user_bones == "take" else None)
+    if cfg.blank:
+        from ..runtime.input_blanking import InputBlanking
+
+        est.input_transform = InputBlanking(cfg.blank)
     pred, truth = run_take(est, streams, stamps=cfg.stamps, calibrate=cfg.calibrate)
     if pred.num_frames == 0:
         why = est.calibration.reason if est.calibration is not None else "no calibration"

@@ -56,6 +56,7 @@ import dataclasses
 import math
 import time
 from collections import Counter, deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -155,6 +156,9 @@ class Estimator:
         self._outputs: deque[PoseEstimate] = deque()
         self._max_outputs = 4096
         self.keep_inputs = False        # attach each model input window to its output
+        # (window, standing height) -> the window the network gets: a diagnosis
+        # (runtime/input_blanking.py, `eval --blank`); None for the inputs as they are.
+        self.input_transform: Callable[[np.ndarray, float], np.ndarray] | None = None
         self._calib: bf.Calibration | None = None
         self._standing = math.nan
         self.calibration: CalibrationReport | None = None   # the latest attempt
@@ -621,7 +625,7 @@ class Estimator:
         pos, rots = [], []
         for i in picks[::max(1, len(picks) // 10)]:
             try:
-                p, _, m = self._model.run(x[np.clip(i + self.offsets, 0, n - 1)], self._standing)
+                p, _, m = self._run_model(x[np.clip(i + self.offsets, 0, n - 1)])
             except Exception:  # noqa: BLE001 - a failing model is reported by _pose
                 return
             if np.isfinite(p).all() and np.isfinite(m).all():
@@ -644,6 +648,11 @@ class Estimator:
         x = bf.frame_inputs(head_height, bones, acc, yaw)
         for f, xi, yi in zip(frames, x, yaw, strict=True):
             f.features, f.yaw = xi, float(yi)
+
+    def _run_model(self, window: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self.input_transform is not None:
+            window = self.input_transform(window, self._standing)
+        return self._model.run(window, self._standing)
 
     def _emit(self, n: int, t0: float) -> None:
         """Output for centre frame n - lookahead, now that frame n is in."""
@@ -699,7 +708,7 @@ class Estimator:
             rows.append(f)
         x = np.stack(rows)
         try:
-            pos, vel, mats = self._model.run(x, self._standing)
+            pos, vel, mats = self._run_model(x)
         except Exception as e:       # a runtime failure must not escape to the caller
             return PoseEstimate(stamp=stamp, frame=c, state=State.LOST,
                                 reason=f"model failed: {e}")
