@@ -206,21 +206,28 @@ def test_a_model_that_does_not_fit_is_refused_once_before_any_take(data_folder, 
     assert not (tmp_path / "report" / "takes").exists()
 
 
-def test_other_bones_move_the_truth_and_are_named(first_run, model, data_folder, tmp_path):
+def _bow_with(first_run, model, data_folder, tmp_path, *extra):
+    """(metrics.json of the Bandai bow alone evaluated with ``extra`` arguments, the same
+    take's entry in the first run, the folder holding the bow alone)."""
     _, out = first_run
     base = json.loads((out / "report" / "metrics.json").read_text())
     only = tmp_path / "bow"
     only.mkdir()
     shutil.copy(data_folder / BOW, only / BOW)
     rc = report.main(["--model", str(model), "--split", "test", "--data", str(only),
-                      "--out", str(tmp_path / "b"), "--no-plots",
-                      "--bones", "legs=1.12,arms=1.15"])
+                      "--out", str(tmp_path / "b"), "--no-plots", *extra])
     assert rc == 0
     doc = json.loads((tmp_path / "b" / "metrics.json").read_text())
-    assert doc["eval"]["bones"] == {"arms": 1.15, "legs": 1.12}
     assert doc["eval"]["fingerprint"] != base["eval"]["fingerprint"]
     bow = next(t for t in base["takes"] if t["take_id"].startswith("bandai1/"))
     assert doc["takes"][0]["mpjpe_mm"] != pytest.approx(bow["mpjpe_mm"], rel=1e-3)
+    return doc, only
+
+
+def test_other_bones_move_the_truth_and_are_named(first_run, model, data_folder, tmp_path):
+    doc, only = _bow_with(first_run, model, data_folder, tmp_path,
+                          "--bones", "legs=1.12,arms=1.15")
+    assert doc["eval"]["bones"] == {"arms": 1.15, "legs": 1.12}
     for bad, says in (("wings=1.1", "wings"), ("legs", "GROUP=FACTOR"), ("legs=9", "0.5")):
         assert report.main(["--model", str(model), "--data", str(only), "--out",
                             str(tmp_path / "x"), "--bones", bad]) == 2, says
@@ -228,21 +235,10 @@ def test_other_bones_move_the_truth_and_are_named(first_run, model, data_folder,
 
 def test_blanked_inputs_change_the_figures_and_are_named(first_run, model, data_folder,
                                                          tmp_path):
-    _, out = first_run
-    base = json.loads((out / "report" / "metrics.json").read_text())
-    only = tmp_path / "bow"
-    only.mkdir()
-    shutil.copy(data_folder / BOW, only / BOW)
-    rc = report.main(["--model", str(model), "--split", "test", "--data", str(only),
-                      "--out", str(tmp_path / "b"), "--no-plots",
-                      "--blank", "head_height, left_wrist"])
-    assert rc == 0
-    doc = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    doc, only = _bow_with(first_run, model, data_folder, tmp_path,
+                          "--blank", "head_height, left_wrist")
     assert doc["eval"]["blank"] == ["head_height", "left_wrist"]
-    assert doc["eval"]["fingerprint"] != base["eval"]["fingerprint"]
     assert "Network inputs held neutral: head_height, left_wrist." in \
         (tmp_path / "b" / "report.md").read_text()
-    bow = next(t for t in base["takes"] if t["take_id"].startswith("bandai1/"))
-    assert doc["takes"][0]["mpjpe_mm"] != pytest.approx(bow["mpjpe_mm"], rel=1e-3)
     assert report.main(["--model", str(model), "--data", str(only), "--out",
                         str(tmp_path / "x"), "--blank", "left_hand"]) == 2
