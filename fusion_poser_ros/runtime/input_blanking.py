@@ -8,7 +8,8 @@ heading: a sensor that reports no rotation), an acceleration zero (a body at res
 constant velocity), the head height the user's standing height (no crouch, no jump).
 Only the network's input changes: calibration, the heading (eq. 9), the head tracker's
 anchor (eq. 10) and the bones that take their IMU's orientation (``skeleton.measured``)
-still see the sensors.
+still see the sensors. With ``mirror_average`` the mirror image of a window has the other
+side's input neutral (left and right swap): read one side's share with it off.
 
 Groups: ``head_height``; a site (``head``, ``pelvis``, ``left_wrist``, ...: its orientation
 and acceleration); ``SITE.orientation``, ``SITE.acceleration``; ``orientations`` and
