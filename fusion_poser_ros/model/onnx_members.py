@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from .. import model_metadata
+from .int8_lstm import QUANTIZED_OP
 from .networks import PoseNet
 from .settings import from_plain
 
@@ -106,10 +107,11 @@ def members_from_onnx(path: str | Path) -> tuple[list[PoseNet], dict]:
     path = Path(path)
     try:
         meta = model_metadata.load_metadata(path)
-        if "int8" in str(meta.get("weights_storage", "")):
+        proto = onnx.load(str(path))
+        # The graph says it, not the metadata's note: quantised LSTMs are not the networks'.
+        if any(node.op_type == QUANTIZED_OP for node in proto.graph.node):
             raise ValueError("its LSTM weights are int8 (export --int8), not the networks' "
                              "own: export from the float model it was made from")
-        proto = onnx.load(str(path))
         settings = from_plain(meta["training"]["config"], f"{path}: training config")
         n = max(1, len(meta.get("ensemble") or []))
         weights = _initializers(proto)
