@@ -51,7 +51,7 @@ def _model(variant: str, config: Path, ckpt: Path | None):
 
 def _feeds(model, batch: int) -> dict:
     args = E.example_inputs(model, batch)
-    names = ("inputs", "standing_height")
+    names = E.INPUT_NAMES
     return {n: a.numpy() for n, a in zip(names, args, strict=False)}
 
 

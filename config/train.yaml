@@ -42,6 +42,9 @@ model:
   # tracker height standing upright, a second model input) and positions come out as
   # fractions of it. none: metres in and out. Variants without head height use none.
   body_size: standing_height
+  # body_input: P1 also reads the user's proportions (bones over the rest height, from a
+  # bone file or the default skeleton): a third model input, `body` (body_proportions.py)
+  body_input: false
 
 loss:                   # weights of the three mean squared errors
   positions: 1.0        # joint distance^2 (m^2), 21 joints
@@ -53,6 +56,7 @@ augment:
   mirror: 0.5           # probability of a left-right mirrored window
   standing_height_jitter: 0.02   # relative std of the standing-height measurement
   input_noise: 0.0      # std of noise on normalised inputs (the shards carry sensor noise)
+  default_body: 0.3     # body_input: share of windows shown the default skeleton's body
 
 sampling:               # which windows an epoch draws (defaults: each once, shuffled)
   source_power: 1.0     # a lab's share ~ windows^p: 1 as the data is, 0 every lab alike

@@ -124,3 +124,8 @@ def load_metadata(onnx_path: str | Path) -> dict:
 def needs_standing_height(meta: dict) -> bool:
     """Whether the model takes the second input ``standing_height`` (B, 1)."""
     return "standing_height" in meta.get("inputs", {})
+
+
+def needs_body(meta: dict) -> bool:
+    """Whether the model takes the input ``body`` (B, 32): the user's proportions."""
+    return "body" in meta.get("inputs", {})

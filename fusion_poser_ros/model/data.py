@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .. import bodyframe
+from .. import body_proportions, bodyframe
 from .. import mirror as mirroring
 from .. import rotations as rot
 from ..posture import LOW_POSE_FRACTION, STANDING_PERCENTILE
@@ -59,6 +59,9 @@ class WindowSet:
     root_velocity: torch.Tensor     # (N, 2) m/s body frame
     low_pose: torch.Tensor          # (N,) bool, data README definition
     source: torch.Tensor            # (N,) int64 index into ``sources``
+    # (N, 32) the body's proportions (``body_proportions``; the default skeleton's for a
+    # shard without bones, one rebuilt from a recorded bag)
+    body: torch.Tensor | None = None
     sources: list[str] = field(default_factory=list)
     takes: list[dict] = field(default_factory=list)
 
@@ -69,7 +72,8 @@ class WindowSet:
         return {"inputs": self.inputs[idx], "standing_height": self.standing_height[idx],
                 "positions": self.positions[idx], "rotations": self.rotations[idx],
                 "root_velocity": self.root_velocity[idx], "low_pose": self.low_pose[idx],
-                "source": self.source[idx]}
+                "source": self.source[idx],
+                **({"body": self.body[idx]} if self.body is not None else {})}
 
     def summary(self) -> dict:
         by_source: dict[str, dict] = {}
@@ -143,7 +147,7 @@ def load_windows(data_dir: Path | str, parts: list[str], used_offsets: list[int]
     chunks: dict[str, list[np.ndarray]] = {k: [] for k in
                                            ("inputs", "positions", "rotations", "root_velocity",
                                             "low", "source", "person", "head",
-                                            "on_floor", "ratio")}
+                                            "on_floor", "ratio", "body")}
     persons: list[str] = []
     for t in takes:
         path = data_dir / t["file"]
@@ -172,6 +176,13 @@ def load_windows(data_dir: Path | str, parts: list[str], used_offsets: list[int]
                              < LOW_POSE_FRACTION * float(t["standing_height_m"]))
         chunks["source"].append(np.full(n, sources_list.index(t["source"]), np.int64))
         chunks["person"].append(np.full(n, persons.index(key), np.int64))
+        bones = arrays.get("bone_offsets")
+        try:
+            body = (body_proportions.DEFAULT if bones is None
+                    else body_proportions.descriptor(bones))
+        except ValueError as e:
+            raise ValueError(f"{path}: bone_offsets: {e}") from None
+        chunks["body"].append(np.broadcast_to(body, (n, body.size)))
     if not chunks["inputs"]:
         raise ValueError(f"{data_dir}: the takes of parts {parts} hold no windows")
     cat = {k: np.concatenate(v) for k, v in chunks.items()}
@@ -189,6 +200,7 @@ def load_windows(data_dir: Path | str, parts: list[str], used_offsets: list[int]
         root_velocity=torch.from_numpy(cat["root_velocity"].astype(np.float32)),
         low_pose=torch.from_numpy(cat["low"]),
         source=torch.from_numpy(cat["source"]),
+        body=torch.from_numpy(np.ascontiguousarray(cat["body"], dtype=np.float32)),
         sources=sources_list, takes=takes)
 
 
@@ -226,6 +238,20 @@ def normalization(model_features, data: WindowSet, chunk: int = 8192
     mean = total / count
     std = (total_sq / count - mean * mean).clamp_min(0).sqrt().clamp_min(1e-3)
     return mean.float(), std.float()
+
+
+DEFAULT_BODY = torch.from_numpy(body_proportions.DEFAULT.copy())
+BODY_STD_FLOOR = 0.01       # of the rest height: a bone file's few mm never weigh more
+
+
+def body_normalization(data: WindowSet) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and std (32,) of the body input over the windows of ``data`` (pass the
+    TRAINING set). The std floor keeps a component that barely varies in training (the
+    forward offset of a bone that is vertical in every skeleton) from turning a bone
+    file's few millimetres into a large input."""
+    assert data.body is not None
+    b = data.body.double()
+    return b.mean(0).float(), b.std(0).clamp_min(BODY_STD_FLOOR).float()
 
 
 # --------------------------------------------------------------------------------------

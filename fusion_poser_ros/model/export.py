@@ -6,6 +6,9 @@ I/O contract (what the streaming estimator relies on; the batch axis is dynamic)
                                          the frames t+f, f in metadata ``window_offsets``
     standing_height  float32 (B, 1)      only if metadata ``inputs`` lists it: the head
                                          tracker's height above the floor (m), user upright
+    body             float32 (B, 32)     only if metadata ``inputs`` lists it: the user's
+                                         proportions (``body_proportions``, metadata
+                                         ``body_features``)
     -> positions     float32 (B, 21, 3)     body-frame joint positions, m (``joints`` order)
        root_velocity float32 (B, 2)         root's horizontal velocity in T(t), m/s (fwd, left)
        rotations     float32 (B, 21, 3, 3)  body-frame joint orientations (rotation matrices)
@@ -25,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .. import bodyframe, model_metadata, skeleton
+from .. import body_proportions, bodyframe, model_metadata, skeleton
 from ..atomic import write_atomic
 from .grouped_ensemble import GroupedEnsemble, groupable
 from .int8_lstm import INT8_NOTE, quantize_lstms
@@ -33,7 +36,7 @@ from .networks import NUM_FEATURES, NUM_JOINTS, PoseNet
 from .train import load_checkpoint, model_from_checkpoint
 
 OPSET = 17
-INPUT_NAMES = ("inputs", "standing_height")
+INPUT_NAMES = ("inputs", "standing_height", "body")
 OUTPUT_NAMES = ("positions", "root_velocity", "rotations")
 
 # What the training data's licences mean for the weights (data README).
@@ -59,6 +62,10 @@ def _io_spec(model: PoseNet) -> tuple[dict, dict]:
                                   "quaternion w,x,y,z and free acceleration m/s^2, in T(t)"}}
     if model.uses_standing_height:
         inputs["standing_height"] = {"shape": ["batch", 1], "dtype": "float32", "units": "m"}
+    if model.uses_body:
+        inputs["body"] = {"shape": ["batch", body_proportions.NUM_FEATURES], "dtype": "float32",
+                          "units": "bone offsets over the rest height (body_features); "
+                                   "the default skeleton's without a bone file"}
     outputs = {
         "positions": {"shape": ["batch", NUM_JOINTS, 3], "dtype": "float32",
                       "units": "m, body frame T(t), joints order; root = 0"},
@@ -92,6 +99,9 @@ def build_metadata(model: PoseNet, ckpt: dict) -> dict:
         "inputs": inputs,
         "outputs": outputs,
         "standing_height": STANDING_HEIGHT_DEFINITION if model.uses_standing_height else None,
+        **({"body_features": list(body_proportions.FEATURE_NAMES),
+            "body_default": [float(v) for v in body_proportions.DEFAULT]}
+           if model.uses_body else {}),
         "training": {"config": ckpt["config"], "epochs_done": ckpt["epoch"],
                      "global_step": ckpt["global_step"], "best_val": ckpt.get("best"),
                      "last_val": last.get("val"), "complete": ckpt.get("complete"),
@@ -127,13 +137,15 @@ class Ensemble(torch.nn.Module):
         first = members[0]
         for m in members[1:]:
             if (m.window_offsets != first.window_offsets
-                    or m.uses_standing_height != first.uses_standing_height):
+                    or m.uses_standing_height != first.uses_standing_height
+                    or m.uses_body != first.uses_body):
                 raise ValueError("ensemble members must share window offsets and the "
-                                 "standing-height input")
+                                 "standing-height and body inputs")
         self.members = torch.nn.ModuleList(members)
         self.window_offsets = first.window_offsets
         self.window = first.window
         self.uses_standing_height = first.uses_standing_height
+        self.uses_body = first.uses_body
 
     def forward(self, *args):
         from .networks import rotation_6d_to_matrix
@@ -153,6 +165,10 @@ def example_inputs(model: PoseNet, batch: int = 2) -> tuple[torch.Tensor, ...]:
     per[..., :4] = torch.nn.functional.normalize(per[..., :4], dim=-1)
     x[..., 0] = 1.6
     x[..., 1:] = per.flatten(-2)
+    if getattr(model, "uses_body", False):
+        body = torch.from_numpy(body_proportions.DEFAULT.copy()).expand(batch, -1)
+        return x, torch.full((batch, 1), 1.65), body * (1.0 + 0.05 * torch.randn(
+            batch, 1, generator=g))
     if model.uses_standing_height:
         return x, torch.full((batch, 1), 1.65)
     return (x,)
@@ -303,14 +319,20 @@ def onnx_session(model: str | Path | bytes, threads: int = 1):
 
 
 def parity(model: PoseNet, onnx_path: str | Path | bytes, inputs: np.ndarray,
-           standing_height: np.ndarray | None = None) -> dict[str, float]:
+           standing_height: np.ndarray | None = None, body: np.ndarray | None = None
+           ) -> dict[str, float]:
     """Max absolute difference per output between PyTorch and ONNX Runtime."""
     sess = onnx_session(onnx_path)
     feeds = {"inputs": inputs.astype(np.float32)}
     args = [torch.from_numpy(feeds["inputs"])]
     if model.uses_standing_height:
+        assert standing_height is not None
         feeds["standing_height"] = standing_height.astype(np.float32).reshape(-1, 1)
         args.append(torch.from_numpy(feeds["standing_height"]))
+    if model.uses_body:
+        assert body is not None
+        feeds["body"] = np.broadcast_to(body, (len(inputs), body.shape[-1])).astype(np.float32)
+        args.append(torch.from_numpy(feeds["body"]))
     got = sess.run(list(OUTPUT_NAMES), feeds)
     with torch.no_grad():
         ref = model.eval()(*args)

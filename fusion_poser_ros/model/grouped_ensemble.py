@@ -61,6 +61,8 @@ def groupable(members: list[PoseNet]) -> str:
     first = members[0]
     if not isinstance(first.encoder, ConvLSTM) or first.rnn is None:
         return f"variant {first.variant!r} has no ConvLSTM + LSTM P1"
+    if any(m.uses_body for m in members):
+        return "its members read the body input (not grouped)"
     shapes = {k: v.shape for k, v in first.state_dict().items()}
     for m in members[1:]:
         if (m.spec != first.spec or m.window_offsets != first.window_offsets

@@ -8,6 +8,8 @@ RAW features to the body-frame pose at the window's current frame:
                                  W window offsets the model uses (``window_offsets``)
     standing_height (B, 1)       only when ``uses_standing_height``: the head tracker's height
                                  above the floor (m) with the user standing upright
+    body (B, 32)                 only when ``uses_body`` (``model.body_input``): the user's
+                                 proportions (``body_proportions.descriptor``)
     -> positions (B, 21, 3)      joint positions in T(t), m (the root is 0 by construction)
        root_velocity (B, 2)      the root's horizontal velocity in T(t), m/s
        rotations (B, 21, 3, 3)   joint orientations in T(t) as rotation matrices
@@ -34,13 +36,14 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .. import bodyframe, skeleton
+from .. import body_proportions, bodyframe, skeleton
 from .settings import TrainSettings, VariantSpec, used_offsets
 
 NUM_FEATURES = bodyframe.NUM_INPUTS            # 43
 NUM_IMUS = bodyframe.NUM_IMUS                  # 6
 PER_IMU = bodyframe.FEATURES_PER_IMU           # 7
 NUM_JOINTS = skeleton.NUM_JOINTS               # 21
+NUM_BODY = body_proportions.NUM_FEATURES       # 32
 
 
 def rotation_6d_to_matrix(r6: torch.Tensor) -> torch.Tensor:
@@ -149,6 +152,12 @@ class PoseNet(nn.Module):
         self.uses_standing_height = settings.uses_standing_height
         self.register_buffer("in_mean", torch.zeros(NUM_FEATURES))
         self.register_buffer("in_std", torch.ones(NUM_FEATURES))
+        # The body input's normalisation only exists in a model that reads it, so the
+        # checkpoints of every other model load as they are.
+        self.uses_body = bool(m.body_input)
+        if self.uses_body:
+            self.register_buffer("body_mean", torch.zeros(NUM_BODY))
+            self.register_buffer("body_std", torch.ones(NUM_BODY))
         self.register_buffer("embed_joints", torch.eye(NUM_JOINTS)[:, 1:].contiguous(),
                              persistent=False)
 
@@ -177,7 +186,8 @@ class PoseNet(nn.Module):
                 nn.Linear(m.fc_hidden, m.fc_hidden), nn.ReLU(), nn.Dropout(m.dropout),
                 nn.Linear(m.fc_hidden, n_p1_out))
         else:
-            rnn_in = enc_dim + n_head + (frame_dim if spec.current_frame else 0)
+            rnn_in = (enc_dim + n_head + (frame_dim if spec.current_frame else 0)
+                      + (NUM_BODY if self.uses_body else 0))
             self.rnn = nn.LSTM(rnn_in, m.rnn_hidden, num_layers=m.rnn_layers,
                                batch_first=True, bidirectional=True,
                                dropout=m.dropout if m.rnn_layers > 1 else 0.0)
@@ -212,7 +222,12 @@ class PoseNet(nn.Module):
         self.in_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
         self.in_std.copy_(torch.as_tensor(std, dtype=torch.float32))
 
-    def forward(self, inputs: torch.Tensor, standing_height: torch.Tensor | None = None
+    def set_body_normalization(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        self.body_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
+        self.body_std.copy_(torch.as_tensor(std, dtype=torch.float32))
+
+    def forward(self, inputs: torch.Tensor, standing_height: torch.Tensor | None = None,
+                body: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         spec = self.spec
         x = (self.features(inputs, standing_height) - self.in_mean) / self.in_std
@@ -238,6 +253,11 @@ class PoseNet(nn.Module):
                 parts.append(head)
             if spec.current_frame:
                 parts.append(frame[:, self.centre:self.centre + 1].expand(-1, w, -1))
+            if self.uses_body:
+                if body is None:
+                    raise ValueError("this model needs body (B, 32)")
+                b = (body - self.body_mean) / self.body_std
+                parts.append(b.unsqueeze(1).expand(-1, w, -1))
             out, _ = self.rnn(torch.cat(parts, dim=-1))
             p1 = self.p1_head(out[:, self.centre])
 

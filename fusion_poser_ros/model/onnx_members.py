@@ -147,11 +147,11 @@ def members_from_onnx(path: str | Path) -> tuple[list[PoseNet], dict]:
 
 
 def _check_parity(path: Path, members: list[PoseNet]) -> None:
-    from .export import Ensemble, example_inputs, onnx_session
+    from .export import INPUT_NAMES, Ensemble, example_inputs, onnx_session
 
     model = members[0] if len(members) == 1 else Ensemble(members)
     args = example_inputs(members[0], batch=4)
-    names = ("inputs", "standing_height")[:len(args)]
+    names = INPUT_NAMES[:len(args)]
     got = onnx_session(path).run(None, {n: a.numpy() for n, a in zip(names, args,
                                                                       strict=True)})
     with torch.no_grad():

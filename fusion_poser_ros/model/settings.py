@@ -117,6 +117,10 @@ class ModelSettings:
     # as in the paper. A lever for the joint angles (the DIP-style peer, whose rotations come
     # from such features, has the better angles: docs/results.md).
     p2_reads_p1_features: bool = False
+    # P1's biLSTM also reads the user's proportions (``body_proportions``: the bones over
+    # the rest height) at every window frame, a third model input ``body``. The sensors
+    # alone carry a body's size only through the standing height (docs/results.md).
+    body_input: bool = False
 
     def check(self, where: str) -> None:
         if self.body_size not in ("standing_height", "none"):
@@ -165,6 +169,10 @@ class AugmentSettings:
     standing_height_jitter: float = 0.01
     # Std of Gaussian noise added to the normalised inputs (0: off; shards carry sensor noise).
     input_noise: float = 0.0
+    # With model.body_input: probability that a window's body input is the default
+    # skeleton's (``body_proportions.DEFAULT``) instead of its own: what a user without a
+    # bone file gives the estimator.
+    default_body: float = 0.3
 
 
 @dataclass
@@ -231,6 +239,12 @@ class TrainSettings:
                                      f"normalisation or model selection")
         if not 0.0 <= self.augment.mirror <= 1.0:
             raise config.ConfigError(f"{where}.augment.mirror: a probability in [0, 1]")
+        if not 0.0 <= self.augment.default_body <= 1.0:
+            raise config.ConfigError(f"{where}.augment.default_body: a probability in [0, 1]")
+        if self.model.body_input and (not self.uses_standing_height
+                                      or self.spec.encoder == "fc"):
+            raise config.ConfigError(f"{where}.model.body_input: needs a recurrent variant "
+                                     f"with the standing-height input ({self.variant!r} is not)")
         self.sampling.check(f"{where}.sampling")
         self.loss.check(f"{where}.loss")
         offs = self.window_offsets

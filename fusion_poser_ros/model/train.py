@@ -151,6 +151,8 @@ def geodesic_deg(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 
 def model_inputs(model: PoseNet, batch: dict) -> tuple:
+    if model.uses_body:
+        return batch["inputs"], batch["standing_height"], batch["body"]
     if model.uses_standing_height:
         return batch["inputs"], batch["standing_height"]
     return (batch["inputs"],)
@@ -342,6 +344,10 @@ def _augment(batch: dict, settings: TrainSettings, gen: torch.Generator,
         batch = dict(batch)
         batch["standing_height"] = batch["standing_height"] * (
             1.0 + a.standing_height_jitter * torch.randn(n, 1, generator=gen))
+    if model.uses_body and a.default_body > 0:
+        batch = dict(batch)
+        plain = torch.rand(n, 1, generator=gen) < a.default_body
+        batch["body"] = torch.where(plain, D.DEFAULT_BODY, batch["body"])
     return batch
 
 
@@ -388,6 +394,8 @@ def run(config_path: str | Path | None = None, overrides: dict | None = None,
     if ckpt is None:
         mean, std = D.normalization(model.features, train_set)   # training set only
         model.set_normalization(mean, std)
+        if model.uses_body:
+            model.set_body_normalization(*D.body_normalization(train_set))
     else:
         model.load_state_dict(ckpt["model_state"])
     net = DistributedDataParallel(model) if world.distributed else model

@@ -62,7 +62,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import body_model, skeleton
+from .. import body_model, body_proportions, skeleton
 from .. import bodyframe as bf
 from .. import rotations as rot
 from . import calibration as cal
@@ -125,6 +125,13 @@ class Estimator:
         if bones is None and bones_file is not None:
             bones = body_model.load_bone_offsets(bones_file)
         self._given_bones = None if bones is None else body_model.checked_offsets(bones)
+        # A model with a body input reads the given bones' proportions; without them the
+        # default skeleton's, as it was trained to (body_proportions).
+        if self._given_bones is not None:
+            try:
+                self._model.set_body(body_proportions.descriptor(self._given_bones))
+            except ValueError as e:
+                raise ValueError(f"bones ({bones_file or 'given'}): {e}") from None
         self._scaled: tuple[float, np.ndarray] | None = None   # (standing, bones) cache
         self._network_bones: np.ndarray | None = None          # measured at calibration
 

@@ -13,13 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import body_proportions, mirror, skeleton
 from .. import bodyframe as bf
-from .. import mirror, skeleton
-from ..model_metadata import MetadataError, load_metadata, needs_standing_height
+from ..model_metadata import MetadataError, load_metadata, needs_body, needs_standing_height
 from .settings import EstimatorSettings
 
 MODEL_INPUT = "inputs"
 MODEL_STANDING = "standing_height"
+MODEL_BODY = "body"
 MODEL_OUTPUTS = ("positions", "root_velocity", "rotations")
 
 
@@ -94,11 +95,17 @@ def check_model(meta: dict, inputs: dict, outputs: list[str], settings: Estimato
                                   for s, w in zip(shape, want, strict=False)):
             problems.append(f"input {MODEL_INPUT!r} has shape {shape}, expected "
                             f"(batch, {want[1]}, {want[2]})")
-    extra = sorted(set(inputs) - {MODEL_INPUT, MODEL_STANDING})
+    extra = sorted(set(inputs) - {MODEL_INPUT, MODEL_STANDING, MODEL_BODY})
     if extra:
         problems.append(f"unknown inputs {extra}")
     if needs_standing_height(meta) != (MODEL_STANDING in inputs):
         problems.append(f"metadata and graph disagree on the input {MODEL_STANDING!r}")
+    if needs_body(meta) != (MODEL_BODY in inputs):
+        problems.append(f"metadata and graph disagree on the input {MODEL_BODY!r}")
+    elif MODEL_BODY in inputs:
+        names = meta.get("body_features")
+        differ("body_features", None if names is None else list(names),
+               list(body_proportions.FEATURE_NAMES), "body features")
     missing = [o for o in MODEL_OUTPUTS if o not in outputs]
     if missing:
         problems.append(f"missing outputs {missing} (outputs: {outputs})")
@@ -164,19 +171,30 @@ class ModelSession:
         outs = [o.name for o in self._session.get_outputs()]
         check_model(self.info, ins, outs, settings, path)
         self.needs_standing = MODEL_STANDING in ins
+        self.needs_body = MODEL_BODY in ins
+        self._body_feed = (np.array(body_proportions.DEFAULT, dtype=np.float32)[None]
+                           .repeat(self._batch, 0))
         self._out_names = list(MODEL_OUTPUTS)
+
+    def set_body(self, descriptor: np.ndarray | None) -> None:
+        """The user's proportions (``body_proportions.descriptor``; None: the default
+        skeleton's) for every run from now on; ignored by a model without a body input."""
+        body = body_proportions.DEFAULT if descriptor is None else descriptor
+        self._body_feed = np.asarray(body, dtype=np.float32)[None].repeat(self._batch, 0)
 
     def run(self, window: np.ndarray, standing_height: float
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One (W, 43) window -> body positions (21, 3), root velocity, rotation matrices
         (21, 3, 3), float64. With ``mirror_average`` the window and its mirror image run
         as one batch and the answers are averaged: the matrices are then a mean of two
-        rotations, which callers put back on SO(3) (``nearest_rotation``). Raises what
-        ONNX Runtime raises."""
+        rotations, which callers put back on SO(3) (``nearest_rotation``); the body input
+        is the same for both (it is a mirror image's too). Raises what ONNX Runtime raises."""
         x = window[None] if not self.mirror_average else np.stack([window, mirror.inputs(window)])
         feeds = {MODEL_INPUT: x.astype(np.float32)}
         if self.needs_standing:
             feeds[MODEL_STANDING] = np.full((self._batch, 1), standing_height, dtype=np.float32)
+        if self.needs_body:
+            feeds[MODEL_BODY] = self._body_feed
         pos, vel, mats = (np.asarray(o, dtype=np.float64)
                           for o in self._session.run(self._out_names, feeds))
         if not self.mirror_average:

@@ -8,7 +8,10 @@ standing heights (for low-pose flags, data README) and per-part and per-source t
 Shard arrays (N windows of one take): ``inputs`` (N, W, 43) float32, eq. 1-3 features;
 ``positions`` (N, 21, 3) and ``rotations`` (N, 21, 4) body-frame targets at the centre
 frame; ``root_velocity`` (N, 2) m/s in T(t); ``centre`` (N,) model frame of each window;
-``posture_height`` (N,) m, to flag low poses against the manifest's standing heights.
+``posture_height`` (N,) m, to flag low poses against the manifest's standing heights;
+``bone_offsets`` (21, 3) m, the body's bones (``skeleton``; the extra bodies' scaled ones):
+what a user's bone file holds (``body_proportions``). Shards rebuilt from a recorded bag
+lack it.
 """
 
 from __future__ import annotations
@@ -39,7 +42,8 @@ from ..split import SPLIT_FILE, read_split
 from . import body_shape, noise, sensors
 from .settings import load_settings
 
-SHARD_VERSION = 1
+# 2: shards carry the take's bones (``bone_offsets``), the body-input network's input.
+SHARD_VERSION = 2
 
 
 def fingerprint(settings_dict: dict, noise_profile: str, seed: int, joint_map: str | None,
@@ -92,6 +96,7 @@ def make_shard(ref: MocapRef, config_path: Path | None, noise_profile: str, seed
     streams = sensors.synthesize(take, settings, noise_profile,
                                  noise.rng_for(seed, stream_id))
     arrays, stream_meta = streams_shard(streams, settings)
+    arrays["bone_offsets"] = take.offsets.astype(np.float32)   # this body's (reshaped) bones
     if not all(np.all(np.isfinite(a)) for a in arrays.values()):
         raise ValueError(f"{ref.path}: synthesis produced non-finite values")
     meta = {
