@@ -193,3 +193,24 @@ def test_written_stamps_and_shapes_are_checked_as_conversions_checks_them():
         wire.imu_message(1.0, "imu_head", [1, 0, 0], [0, 0, 9.8])
     with pytest.raises(ValueError, match="9 values"):
         wire.imu_message(1.0, "imu_head", [1, 0, 0, 0], [0, 0, 9.8], orientation_variance=[1, 2])
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 3, 5])
+def test_joint_state_bytes_are_the_message_the_node_built(n):
+    """Every frame_id and name padding; the names of the body's URDF included."""
+    from sensor_msgs.msg import JointState
+
+    from fusion_poser_ros import body_model
+
+    rng = np.random.default_rng(400 + n)
+    frame_id = "body_1/body_root"[:n + 9]
+    for names in (tuple(body_model.revolute_joint_names()), ("a", "bb", "ccc", "dddd")[:n]):
+        angles = rng.normal(size=len(names))
+        ref = JointState(header=cv.header(1765987654.25, frame_id))
+        ref.name = list(names)
+        ref.position = [float(a) for a in angles]
+        got = deserialize_message(wire.joint_state_message(1765987654.25, frame_id, names,
+                                                           angles), JointState)
+        assert got == ref
+    with pytest.raises(ValueError, match="2 positions for 3 names"):
+        wire.joint_state_message(1.0, "f", ("a", "b", "c"), [0.0, 1.0])

@@ -494,10 +494,8 @@ class EstimatorNode(Node):
         names, angles = body_model.joint_state(out.orientations)
         # Names as in the URDF (unprefixed): robot_state_publisher matches them and adds
         # its frame_prefix; the frames here are body_<id>/... all the same.
-        js = JointState(header=cv.header(out.stamp, self.prefix + "body_root"))
-        js.name = list(names)
-        js.position = [float(a) for a in angles]
-        self.pub_joints.publish(js)
+        self.pub_joints.publish(wire.joint_state_message(
+            out.stamp, self.prefix + "body_root", tuple(names), angles))
 
     def _on_diagnostics(self) -> None:
         with self.lock:

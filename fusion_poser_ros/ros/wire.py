@@ -211,6 +211,36 @@ def pose_stamped_message(stamp: float, frame_id: str, position, orientation_wxyz
     return bytes(w.buf)
 
 
+@functools.lru_cache(maxsize=8)
+def _names(names: tuple[str, ...]) -> bytes:
+    """A string sequence, its count first: inside it nothing is aligned to more than 4, so
+    the block is the same wherever it starts 4-aligned."""
+    w = _Writer()
+    w.pack("<I", len(names))
+    for n in names:
+        w.string(n)
+    return bytes(w.buf[_HEADER:])
+
+
+def joint_state_message(stamp: float, frame_id: str, names: tuple[str, ...],
+                        positions) -> bytes:
+    """sensor_msgs/JointState with names and positions only (no velocity or effort, as
+    robot_state_publisher reads it), serialized: the message the estimator node built
+    from the same values (a test holds them equal), without a Python float per angle."""
+    w = _Writer()
+    w.pack("<iI", *stamp_parts(stamp))
+    w.string(frame_id)
+    w.align(4)
+    w.buf += _names(tuple(names))
+    values = np.asarray(positions, dtype=np.float64).reshape(-1)
+    if len(values) != len(names):
+        raise ValueError(f"JointState: {len(values)} positions for {len(names)} names")
+    w.pack("<I", len(values))
+    w.doubles(values)
+    w.pack("<II", 0, 0)          # velocity, effort: empty
+    return bytes(w.buf)
+
+
 def tf_message(stamp: float, transforms) -> bytes:
     """tf2_msgs/TFMessage, serialized: ``transforms`` (parent, child, translation (3,),
     rotation (w, x, y, z)) all at ``stamp``; the message ``conversions.transform`` builds
