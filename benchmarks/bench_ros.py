@@ -13,7 +13,8 @@ every BodyPose. Printed per N:
 - processing latency (p50, p99 ms): from the arrival of the sample that completes a model
   frame in the node's callback to the pose and TF being published (the node measures it;
   reported in /diagnostics). JointState and markers are built only for subscribers, and
-  nothing here subscribes to them (RViz would add about 1 ms per pose);
+  nothing here subscribes to them (RViz would add about 1 ms per pose) unless
+  ``--joint-states`` (the listener takes every body's JointState, as robot_state_publisher);
 - pose age on arrival minus the window's lookahead (p50, p99 ms): listener receive time -
   pose stamp - lookahead, i.e. processing + DDS both ways + the wait for the slowest sensor
   to pass the frame (up to one IMU period);
@@ -135,7 +136,7 @@ def groups(n: int, size: int) -> list[list[str]]:
 
 def run(n: int, take: str, seconds: float, env: dict, config: Path,
         skeleton_tf: bool = False, per_process: int = 1, rigs: int = 1,
-        params: tuple[str, ...] = ()) -> dict:
+        params: tuple[str, ...] = (), joint_states: bool = False) -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from fusion_poser_ros.msg import BodyPose
@@ -173,6 +174,12 @@ def run(n: int, take: str, seconds: float, env: dict, config: Path,
     for b in range(1, n + 1):
         node.create_subscription(BodyPose, f"/{topics.body_prefix(str(b))}{topics.BODY_POSE}",
                                  on_pose, 1000)
+        if joint_states:
+            from sensor_msgs.msg import JointState
+
+            node.create_subscription(
+                JointState, f"/{topics.body_prefix(str(b))}{topics.BODY_JOINT_STATES}",
+                lambda msg: None, 100)
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
@@ -271,6 +278,8 @@ def main() -> int:
     ap.add_argument("--config", type=Path, default=None,
                     help="estimator YAML (default: config/live.yaml's estimator_config)")
     ap.add_argument("--skeleton-tf", action="store_true", help="TF for every joint too")
+    ap.add_argument("--joint-states", action="store_true",
+                    help="subscribe to every body's JointState (as robot_state_publisher)")
     ap.add_argument("--per-process", type=int, nargs="+", default=[1], metavar="K",
                     help="bodies per estimator process (estimator_node --bodies); each K "
                          "is run for every count")
@@ -294,6 +303,7 @@ def main() -> int:
           f"{os.cpu_count()} CPUs; {time.strftime('%Y-%m-%d %H:%M')}; six IMUs at 60 Hz + head "
           f"tracker at 72 Hz per body, {args.seconds:g} s each; {args.load} CPU burner(s); "
           f"{config.name}{', skeleton TF' if args.skeleton_tf else ''}"
+          f"{', JointState subscribed' if args.joint_states else ''}"
           f"{''.join(' -p ' + p for p in args.param)}")
     print("bodies | per process | processing p50 / p99 ms | age - lookahead p50 / p99 ms | "
           "poses/s (min) | skipped per body | CPU per body | rig CPU | rig late p50 / p99 ms")
@@ -303,7 +313,7 @@ def main() -> int:
     for n, k in [(n, k) for n in args.bodies for k in args.per_process if k <= n or k == 1]:
         with CpuLoad(args.load):
             r = run(n, take, args.seconds, env, config, args.skeleton_tf, k, args.rigs,
-                    tuple(args.param))
+                    tuple(args.param), args.joint_states)
         r["load_processes"] = args.load
         rows.append(r)
         a50, a99 = r["age_minus_lookahead_p50_ms"], r["age_minus_lookahead_p99_ms"]
