@@ -136,3 +136,25 @@ def test_the_estimator_gives_a_body_model_the_users_bones(trained, tmp_path):
     np.testing.assert_allclose(est._model._body_feed[0], body_proportions.descriptor(bones))
     with pytest.raises(ValueError, match="bones .*not a body"):
         Estimator(None, model=path, bones=np.zeros((21, 3)))
+
+
+def test_a_body_model_without_its_default_body_is_refused_naming_it(trained, tmp_path):
+    import json
+
+    import onnx
+
+    from fusion_poser_ros.model_metadata import METADATA_KEY
+    from fusion_poser_ros.runtime.estimator import Estimator
+    from fusion_poser_ros.runtime.model_session import ModelMismatchError
+
+    path = tmp_path / "body.onnx"
+    E.export(trained, path)
+    proto = onnx.load(str(path))
+    entry = next(p for p in proto.metadata_props if p.key == METADATA_KEY)
+    meta = json.loads(entry.value)
+    meta["body_default"] = [1.0, float("nan")]
+    entry.value = json.dumps(meta)
+    bad = tmp_path / "bad_body.onnx"
+    onnx.save(proto, str(bad))
+    with pytest.raises(ModelMismatchError, match="bad_body.onnx.*body_default: expected 32"):
+        Estimator(None, model=bad)

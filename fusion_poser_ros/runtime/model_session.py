@@ -106,6 +106,15 @@ def check_model(meta: dict, inputs: dict, outputs: list[str], settings: Estimato
         names = meta.get("body_features")
         differ("body_features", None if names is None else list(names),
                list(body_proportions.FEATURE_NAMES), "body features")
+        default = meta.get("body_default", body_proportions.DEFAULT)
+        try:
+            ok = np.asarray(default, dtype=np.float64).shape == (body_proportions.NUM_FEATURES,)
+            ok = ok and bool(np.isfinite(np.asarray(default, dtype=np.float64)).all())
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            problems.append(f"body_default: expected {body_proportions.NUM_FEATURES} finite "
+                            f"numbers")
     missing = [o for o in MODEL_OUTPUTS if o not in outputs]
     if missing:
         problems.append(f"missing outputs {missing} (outputs: {outputs})")
@@ -172,14 +181,17 @@ class ModelSession:
         check_model(self.info, ins, outs, settings, path)
         self.needs_standing = MODEL_STANDING in ins
         self.needs_body = MODEL_BODY in ins
-        self._body_feed = (np.array(body_proportions.DEFAULT, dtype=np.float32)[None]
-                           .repeat(self._batch, 0))
+        # Without a bone file: the default skeleton the model was trained with (its
+        # metadata's), so that a later change of the default does not move it.
+        self._default_body = np.asarray(self.info.get("body_default", body_proportions.DEFAULT),
+                                        dtype=np.float32)
+        self.set_body(None)
         self._out_names = list(MODEL_OUTPUTS)
 
     def set_body(self, descriptor: np.ndarray | None) -> None:
         """The user's proportions (``body_proportions.descriptor``; None: the default
         skeleton's) for every run from now on; ignored by a model without a body input."""
-        body = body_proportions.DEFAULT if descriptor is None else descriptor
+        body = self._default_body if descriptor is None else descriptor
         self._body_feed = np.asarray(body, dtype=np.float32)[None].repeat(self._batch, 0)
 
     def run(self, window: np.ndarray, standing_height: float
