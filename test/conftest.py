@@ -43,3 +43,19 @@ def make_bandai_shards(data, root, names):
         shutil.copy(data / "bandai1" / "data" / f"{name}.bvh", src / f"{name}.bvh")
     out = root / "shards"
     return synthesize_shards([src.parent], out, jobs=1), out
+
+
+# A network small enough to train a few steps in a test (the export and body-input tests).
+TINY_NET = {"model.convlstm_channels": 8, "model.rnn_hidden": 32, "model.rnn_layers": 2,
+            "model.p2_hidden": 24, "model.head_hidden": 64, "batch_size": 64, "threads": 1,
+            "max_steps": 3}
+
+
+def train_tiny(shards, out, overrides=None):
+    """One epoch (three steps) of ``TINY_NET`` on ``shards`` into ``out``; its last.pt."""
+    from fusion_poser_ros.model import settings as S
+    from fusion_poser_ros.model import train as T
+
+    T.run(S.DEFAULT_PATH, dict(TINY_NET, data_dir=str(shards), out_dir=str(out), epochs=1,
+                               **(overrides or {})), quiet=True)
+    return out / "last.pt"

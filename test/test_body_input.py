@@ -4,7 +4,7 @@ from the shards through training and export to the estimator."""
 import numpy as np
 import pytest
 import torch
-from conftest import make_bandai_shards
+from conftest import make_bandai_shards, train_tiny
 
 from fusion_poser_ros import body_model, body_proportions, skeleton
 from fusion_poser_ros.model import data as D
@@ -17,9 +17,6 @@ from fusion_poser_ros.synth.body_shape import joint_scales
 from fusion_poser_ros.synth.shards import load_shard
 
 TAKES = ("dataset-1_walk_normal_001", "dataset-1_bow_childish_001")   # train, val
-TINY = {"model.convlstm_channels": 8, "model.rnn_hidden": 32, "model.rnn_layers": 2,
-        "model.p2_hidden": 24, "model.head_hidden": 64, "batch_size": 64, "threads": 1,
-        "max_steps": 3, "model.body_input": True}
 
 
 def _mirrored(off: np.ndarray) -> np.ndarray:
@@ -56,10 +53,7 @@ def shards(data, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def trained(shards, tmp_path_factory):
-    out = tmp_path_factory.mktemp("fp_body_run")
-    T.run(S.DEFAULT_PATH, dict(TINY, data_dir=str(shards), out_dir=str(out), epochs=1),
-          quiet=True)
-    return out / "last.pt"
+    return train_tiny(shards, tmp_path_factory.mktemp("fp_body_run"), {"model.body_input": True})
 
 
 def test_shards_carry_the_bones_and_windows_their_descriptor(data, shards):

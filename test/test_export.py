@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 import torch
-from conftest import make_bandai_shards
+from conftest import TINY_NET, make_bandai_shards, train_tiny
 
 from fusion_poser_ros import bodyframe, skeleton
 from fusion_poser_ros.model import data as D
@@ -18,9 +18,7 @@ from fusion_poser_ros.model.networks import build_model
 from fusion_poser_ros.model_metadata import MetadataError, load_metadata, needs_standing_height
 
 TAKES = ("dataset-1_walk_normal_001", "dataset-1_bow_childish_001")   # train, val
-TINY = {"model.convlstm_channels": 8, "model.rnn_hidden": 32, "model.rnn_layers": 2,
-        "model.p2_hidden": 24, "model.head_hidden": 64, "batch_size": 64, "threads": 1,
-        "max_steps": 3}
+TINY = TINY_NET
 TOL = 1e-4
 
 
@@ -31,10 +29,7 @@ def shards(data, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def trained(shards, tmp_path_factory):
-    out = tmp_path_factory.mktemp("fp_export_run")
-    over = dict(TINY, data_dir=str(shards), out_dir=str(out), epochs=1)
-    T.run(S.DEFAULT_PATH, over, quiet=True)
-    return out / "last.pt"
+    return train_tiny(shards, tmp_path_factory.mktemp("fp_export_run"))
 
 
 def test_export_contract_metadata_and_parity(trained, shards, tmp_path):
