@@ -362,7 +362,9 @@ def test_head_tracker_from_a_tf_chain(ros_env, tmp_path, data, chain):
     proc = start_estimator(ros_env, tmp_path, "-p", "head_tracker_source:=tf",
                            "-p", "head_tracker_frame:=hmd")
     try:
-        run_rig(ros_env, tmp_path, {"take": str(data / TAKE), "duration_s": 4.0,
+        # 5 s: a calibration that restarts once while the TF chain comes up (~1 s) still
+        # leaves ~100 tracked poses for the 60 asked (4 s left 60 in one CI run).
+        run_rig(ros_env, tmp_path, {"take": str(data / TAKE), "duration_s": 5.0,
                                     "tracker_tf": chain}, "tf")
         assert wait_for(lambda: sum(p.state == 2 for p in listener.poses) > 60, 5.0), \
             summary(listener.poses)
