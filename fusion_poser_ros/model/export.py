@@ -165,7 +165,7 @@ def example_inputs(model: PoseNet, batch: int = 2) -> tuple[torch.Tensor, ...]:
     per[..., :4] = torch.nn.functional.normalize(per[..., :4], dim=-1)
     x[..., 0] = 1.6
     x[..., 1:] = per.flatten(-2)
-    if getattr(model, "uses_body", False):
+    if model.uses_body:
         body = torch.from_numpy(body_proportions.DEFAULT.copy()).expand(batch, -1)
         return x, torch.full((batch, 1), 1.65), body * (1.0 + 0.05 * torch.randn(
             batch, 1, generator=g))

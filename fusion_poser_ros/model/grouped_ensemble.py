@@ -88,6 +88,7 @@ class GroupedEnsemble(nn.Module):
         self.window = first.window
         self.centre = first.centre
         self.uses_standing_height = first.uses_standing_height
+        self.uses_body = False          # body-input members are not grouped (groupable)
         self.p2_reads_p1 = first.p2_reads_p1
         self.hidden = first.encoder.hidden
         # (M, 1, 1, F): used as they are, so the graph keeps them under these names

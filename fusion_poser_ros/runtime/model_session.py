@@ -106,10 +106,11 @@ def check_model(meta: dict, inputs: dict, outputs: list[str], settings: Estimato
         names = meta.get("body_features")
         differ("body_features", None if names is None else list(names),
                list(body_proportions.FEATURE_NAMES), "body features")
-        default = meta.get("body_default", body_proportions.DEFAULT)
         try:
-            ok = np.asarray(default, dtype=np.float64).shape == (body_proportions.NUM_FEATURES,)
-            ok = ok and bool(np.isfinite(np.asarray(default, dtype=np.float64)).all())
+            default = np.asarray(meta.get("body_default", body_proportions.DEFAULT),
+                                 dtype=np.float64)
+            ok = (default.shape == (body_proportions.NUM_FEATURES,)
+                  and bool(np.isfinite(default).all()))
         except (TypeError, ValueError):
             ok = False
         if not ok:
