@@ -38,6 +38,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         overrides["data_dir"] = str(args.data)
     try:
         summary = run(args.config, overrides, resume=args.resume)
+        import torch.distributed as dist
+
+        if dist.is_initialized():
+            # Every rank done before any tears gloo down: a rank that left first while
+            # rank 0 still wrote its checkpoint was once aborted in teardown (CI).
+            dist.barrier()
     except KeyboardInterrupt:
         print("interrupted; the checkpoint is saved: run the same command with --resume",
               file=sys.stderr)
