@@ -17,7 +17,11 @@ Kim & Lee 2022 (Sensors 22:4846), named after them:
          head IMU's heading against the head tracker's at calibration.
 - eq. 8  ``root_orientation`` (with ``sensor_to_bone`` / ``bone_orientation``, the
          standard sensor-to-bone calibration R_offset = R_sensor^-1 R_bone at a known pose).
-- eq. 9  ``root_heading``: theta_y* = yaw of R_root(t).
+- eq. 9  ``root_heading``: theta_y* = yaw of R_root(t). Two definitions of "yaw"
+         (``HEADINGS``): ``forward``, the paper's, the pelvis forward axis projected on the
+         ground, degenerate lying on the back or front; ``twist``, the twist of R_root about
+         the vertical, defined for a lying body too. A model is trained for one and says
+         which in its metadata; every body frame of its data and its estimator uses it.
 - eq. 10 ``root_position``: p_root = p_tracker - R(theta_y*) p_head(body frame).
 - eq. 11 ``smooth_root_step`` / ``smooth_root``:
          p'_xz(t) = p'_xz(t-1) + alpha (p_xz(t) - p'_xz(t-1)) + (1 - alpha) v_xz dt.
@@ -44,6 +48,8 @@ INPUT_NAMES: tuple[str, ...] = ("head_height",) + tuple(
     f"{site}.{c}" for site in skeleton.SENSOR_SITES
     for c in ("qw", "qx", "qy", "qz", "ax", "ay", "az"))
 PELVIS = skeleton.SENSOR_SITES.index("pelvis")
+HEADINGS = ("forward", "twist")
+DEFAULT_HEADING = "forward"     # the paper's; the models shipped before session 11
 HEAD = skeleton.SENSOR_SITES.index("head")
 
 
@@ -63,9 +69,10 @@ class BodyFrame:
         return rot.from_yaw(self.yaw)
 
 
-def root_frame(root_q: Array, root_p: Array) -> BodyFrame:
+def root_frame(root_q: Array, root_p: Array, heading: str = DEFAULT_HEADING) -> BodyFrame:
     """Eq. 5: T(t) = [R(theta_y); p_root], theta_y the root's heading (pitch, roll dropped)."""
-    return BodyFrame(yaw=rot.yaw(root_q), origin=np.asarray(root_p, dtype=np.float64))
+    return BodyFrame(yaw=root_heading(root_q, heading),
+                     origin=np.asarray(root_p, dtype=np.float64))
 
 
 def _lift(a: Array, frame_ndim: int, x_ndim: int) -> Array:
@@ -173,9 +180,10 @@ class Targets:
     root_position: Array   # (T, 3) origin of T(t) in the world, m
 
 
-def frame_targets(positions: Array, rotations: Array, dt: float) -> Targets:
+def frame_targets(positions: Array, rotations: Array, dt: float,
+                  heading: str = DEFAULT_HEADING) -> Targets:
     """Targets from global joint positions (T, 21, 3) and orientations (T, 21, 4)."""
-    frame = root_frame(rotations[:, 0], positions[:, 0])
+    frame = root_frame(rotations[:, 0], positions[:, 0], heading)
     v_world = root_velocity(positions[:, 0], dt)
     return Targets(
         positions=to_body(frame, positions, "point"),
@@ -253,8 +261,17 @@ def root_orientation(pelvis_q: Array, pelvis_q_c: Array, phi: float, root_q_c: A
     return bone_orientation(pelvis_q, phi, offset)
 
 
-def root_heading(root_q: Array) -> Array:
-    """Eq. 9: theta_y* = the yaw of R_root(t)."""
+def check_heading(heading: str, where: str = "heading") -> str:
+    if heading not in HEADINGS:
+        raise ValueError(f"{where}: {heading!r} is not a heading definition "
+                         f"(known: {', '.join(HEADINGS)})")
+    return heading
+
+
+def root_heading(root_q: Array, heading: str = DEFAULT_HEADING) -> Array:
+    """Eq. 9: theta_y* = the yaw of R_root(t), by the ``heading`` definition (``HEADINGS``)."""
+    if check_heading(heading) == "twist":
+        return rot.twist_yaw(root_q)
     return rot.yaw(root_q)
 
 
@@ -386,7 +403,8 @@ def stream_calibration(streams, calibration_s: float = 1.0) -> Calibration:
 
 
 def body_frame_features(streams, calibration: Calibration | None = None,
-                        calibration_s: float = 1.0) -> tuple[Array, Targets]:
+                        calibration_s: float = 1.0,
+                        heading: str = DEFAULT_HEADING) -> tuple[Array, Targets]:
     """(inputs (T, 43), targets) for synthesized ``SensorStreams``.
 
     calibration: None runs ``stream_calibration`` over the first ``calibration_s`` seconds
@@ -399,8 +417,8 @@ def body_frame_features(streams, calibration: Calibration | None = None,
     calib = calibration or stream_calibration(streams, calibration_s)
     bones = calib.bones(streams.orientation)                         # (T, 6, 4) tracker world
     acc = imu_to_tracker(calib.phi, streams.free_acc, kind="vector")  # (T, 6, 3)
-    yaw_in = root_heading(bones[:, PELVIS])
+    yaw_in = root_heading(bones[:, PELVIS], heading)
     inputs = frame_inputs(streams.tracker_position[:, 2], bones, acc, yaw_in)
     truth = streams.truth
-    targets = frame_targets(truth.positions, truth.rotations, 1.0 / streams.rate_hz)
+    targets = frame_targets(truth.positions, truth.rotations, 1.0 / streams.rate_hz, heading)
     return inputs, targets

@@ -15,6 +15,8 @@ whose value is JSON (``METADATA_KEY``, format ``FORMAT_VERSION``):
                      the model uses it (then ``standing_height`` below says what it is)
     outputs          {name: {shape, dtype, units}}: positions, root_velocity, rotations
     standing_height  null, or the definition of the second input
+    heading          eq. 9's heading of the body frame T(t) the model reads and predicts in
+                     (``bodyframe.HEADINGS``); absent in older models: "forward"
     training         the full training config, epochs, best validation numbers
     data             sources with takes and windows, number of takes, noise profile, licences
 
@@ -124,6 +126,11 @@ def load_metadata(onnx_path: str | Path) -> dict:
 def needs_standing_height(meta: dict) -> bool:
     """Whether the model takes the second input ``standing_height`` (B, 1)."""
     return "standing_height" in meta.get("inputs", {})
+
+
+def heading(meta: dict) -> str:
+    """Eq. 9's heading definition of the model's body frame (older models: "forward")."""
+    return str(meta.get("heading", "forward"))
 
 
 def needs_body(meta: dict) -> bool:

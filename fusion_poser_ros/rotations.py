@@ -206,6 +206,19 @@ def yaw(q: Array) -> Array:
     return np.arctan2(fwd[..., 1], fwd[..., 0])
 
 
+def twist_yaw(q: Array) -> Array:
+    """Heading about +z as the twist of q about the vertical (swing-twist): q = R_z(theta) S
+    with S's axis horizontal, theta = 2 atan2(q_z, q_w).
+
+    Equals ``yaw`` for a rotation that only pitches or only rolls after its yaw, and stays
+    defined when the x axis is vertical (lying on the back or front), where ``yaw``'s
+    projection shrinks to nothing; it is undefined only upside down (z axis straight down).
+    """
+    q = np.asarray(q, dtype=np.float64)
+    theta = 2.0 * np.arctan2(q[..., 3], q[..., 0])
+    return np.arctan2(np.sin(theta), np.cos(theta))          # into (-pi, pi]
+
+
 def from_yaw(theta: Array) -> Array:
     return from_axis_angle(np.array([0.0, 0.0, 1.0]), np.asarray(theta))
 

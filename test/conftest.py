@@ -30,9 +30,10 @@ def data():
     return d
 
 
-def make_bandai_shards(data, root, names):
+def make_bandai_shards(data, root, names, config_path=None):
     """Shards of a few real Bandai-1 takes (copied into ``root``); returns the manifest
-    and the shard folder. Shared by the training and export tests."""
+    and the shard folder. Shared by the training and export tests. config_path: a synth
+    config (default: config/synth.yaml)."""
     import shutil
 
     from fusion_poser_ros.synth.shards import synthesize_shards
@@ -42,7 +43,7 @@ def make_bandai_shards(data, root, names):
     for name in names:
         shutil.copy(data / "bandai1" / "data" / f"{name}.bvh", src / f"{name}.bvh")
     out = root / "shards"
-    return synthesize_shards([src.parent], out, jobs=1), out
+    return synthesize_shards([src.parent], out, config_path, jobs=1), out
 
 
 # A network small enough to train a few steps in a test (the export and body-input tests).

@@ -63,17 +63,41 @@ def test_body_world_round_trip():
         bf.to_body(frame, p, "pose")
 
 
-def test_world_yaw_turn_leaves_inputs_and_targets_unchanged(settings, walk):
+@pytest.mark.parametrize("heading", bf.HEADINGS)
+def test_world_yaw_turn_leaves_inputs_and_targets_unchanged(settings, walk, heading):
     a = sensors.synthesize(walk, settings, "clean")
     b = sensors.synthesize(turned(walk, 2.3, [3.0, -2.0, 0.0]), settings, "clean")
-    xa, ta = bf.body_frame_features(a)
-    xb, tb = bf.body_frame_features(b)
+    xa, ta = bf.body_frame_features(a, heading=heading)
+    xb, tb = bf.body_frame_features(b, heading=heading)
     np.testing.assert_allclose(xb, xa, atol=1e-9)
     np.testing.assert_allclose(tb.positions, ta.positions, atol=1e-9)
     np.testing.assert_allclose(tb.rotations, ta.rotations, atol=1e-9)
     np.testing.assert_allclose(tb.root_velocity, ta.root_velocity, atol=1e-9)
     d = np.angle(np.exp(1j * (tb.root_yaw - ta.root_yaw)))
     np.testing.assert_allclose(d, 2.3, atol=1e-9)
+
+
+def test_the_twist_heading_is_the_heading_upright_and_stays_defined_lying_down():
+    """Eq. 9's two definitions agree for a yaw then a pitch or a roll; lying on the back
+    (pelvis forward axis straight up) the projection of that axis swings through large
+    angles with a few degrees of wobble, the twist about the vertical does not."""
+    rng = np.random.default_rng(3)
+    psi = rng.uniform(-3, 3, 200)
+    for axis in ([0, 1, 0], [1, 0, 0]):
+        q = rot.multiply(rot.from_yaw(psi), rot.from_axis_angle(axis, rng.uniform(-1.2, 1.2, 200)))
+        for heading in bf.HEADINGS:
+            d = np.angle(np.exp(1j * (bf.root_heading(q, heading) - psi)))
+            np.testing.assert_allclose(d, 0, atol=1e-9)
+    pitch = -np.pi / 2 + rng.uniform(-3, 3, 200) * DEG            # forward axis up
+    wobble = rot.multiply(rot.from_axis_angle([0, 1, 0], pitch),
+                          rot.from_axis_angle([1, 0, 0], rng.uniform(-3, 3, 200) * DEG))
+    lying = rot.multiply(rot.from_yaw(psi), wobble)
+    assert np.allclose(rot.rotate(lying, np.array([1.0, 0, 0]))[:, 2], 1, atol=3e-3)
+    twist = np.abs(np.angle(np.exp(1j * (bf.root_heading(lying, "twist") - psi))))
+    forward = np.abs(np.angle(np.exp(1j * (bf.root_heading(lying, "forward") - psi))))
+    assert twist.max() < 6 * DEG and np.percentile(forward, 50) > 20 * DEG
+    with pytest.raises(ValueError, match="'sideways' is not a heading"):
+        bf.root_heading(lying, "sideways")
 
 
 # ------------------------------------------------------------------ eq. 1-3, windows, targets

@@ -237,14 +237,24 @@ def test_calibration_recovers_the_heading_offset(est_settings, model, take, synt
             np.median(s.tracker_position[:30, 2]), abs=0.02)
 
 
-def test_inputs_are_the_training_inputs(est_settings, model, take, synth):
-    """Nominal stamps and clean sensors: each window fed to the model is the training one."""
+@pytest.mark.parametrize("heading", bf.HEADINGS)
+def test_inputs_are_the_training_inputs(est_settings, model, take, synth, heading, tmp_path):
+    """Nominal stamps and clean sensors: each window fed to the model is the training one,
+    in the body frame of the heading (eq. 9) the model's metadata names."""
+    if heading != bf.DEFAULT_HEADING:
+        model = tiny_onnx.constant_model(tmp_path / f"{heading}.onnx", synth.rate_hz,
+                                         synth.window_offsets, np.zeros((21, 3)),
+                                         meta={"heading": heading})
     s = synthesize(take, synth, "clean")
     est = Estimator(est_settings, model=model)
+    assert est.heading == heading
     est.keep_inputs = True
     events = list(zip(*replay.sample_events(s, stamps="nominal"), strict=True))
     outputs = [o for o in feed(est, s, events) if o.has_pose]
-    x, _ = bf.body_frame_features(s, calibration_s=synth.calibration_s)
+    x, _ = bf.body_frame_features(s, calibration_s=synth.calibration_s, heading=heading)
+    other, _ = bf.body_frame_features(s, calibration_s=synth.calibration_s,
+                                      heading=next(h for h in bf.HEADINGS if h != heading))
+    assert np.abs(other - x).max() > 1e-3          # the two definitions differ on this take
     win, centres = bf.windows(x, synth.window_offsets)
     ref = dict(zip(centres.tolist(), win, strict=True))
     checked = 0
@@ -536,6 +546,7 @@ def test_model_mismatch_is_refused_with_a_clear_message(est_settings, tmp_path, 
                                     "chest"]),
         "input features": dict(feature_names=["head_height"] + list(bf.INPUT_NAMES[1:][::-1])),
         "joints": dict(joints=list(skeleton.JOINTS[:15])),
+        "heading: 'sideways' is not one": dict(heading="sideways"),
     }
     for i, (msg, over) in enumerate(cases.items()):
         path = tiny_onnx.constant_model(tmp_path / f"m{i}.onnx", rate, offs, pose, meta=over)

@@ -99,6 +99,7 @@ def build_metadata(model: PoseNet, ckpt: dict) -> dict:
         "inputs": inputs,
         "outputs": outputs,
         "standing_height": STANDING_HEIGHT_DEFINITION if model.uses_standing_height else None,
+        "heading": ckpt.get("heading", bodyframe.DEFAULT_HEADING),
         **({"body_features": list(body_proportions.FEATURE_NAMES),
             "body_default": [float(v) for v in body_proportions.DEFAULT]}
            if model.uses_body else {}),
@@ -269,17 +270,22 @@ def _member_sources(paths: list) -> tuple[list[PoseNet], list[dict], dict]:
             ms, meta = members_from_onnx(p)
             models += ms
             cfg = meta["training"]["config"]
-            entries += meta.get("ensemble") or [{
-                "checkpoint": f"{Path(cfg.get('out_dir') or '?').name} (from {p.name})",
-                "seed": cfg.get("seed"), "best_val": meta["training"].get("best_val")}]
+            entries += [dict(e, heading=model_metadata.heading(meta))
+                        for e in meta.get("ensemble") or [{
+                            "checkpoint": f"{Path(cfg.get('out_dir') or '?').name} "
+                                          f"(from {p.name})",
+                            "seed": cfg.get("seed"),
+                            "best_val": meta["training"].get("best_val")}]]
             if base is None:
                 base = {k: v for k, v in meta.items()
-                        if k not in ("ensemble", "weights_storage")}
+                        if k not in ("ensemble", "weights_storage", "member_of")}
+                base["heading"] = model_metadata.heading(meta)
         else:
             c = load_checkpoint(p)
             models.append(model_from_checkpoint(c)[0])
             entries.append({"checkpoint": p.parent.name + "/" + p.name,
-                            "seed": c["config"].get("seed"), "best_val": c.get("best")})
+                            "seed": c["config"].get("seed"), "best_val": c.get("best"),
+                            "heading": c.get("heading", bodyframe.DEFAULT_HEADING)})
             if base is None:
                 base = build_metadata(models[-1], c)
     assert base is not None
@@ -287,14 +293,28 @@ def _member_sources(paths: list) -> tuple[list[PoseNet], list[dict], dict]:
 
 
 def export(ckpt: str | Path | list, out_path: str | Path, half: bool = False,
-           int8: bool = False) -> dict:
+           int8: bool = False, members: list[int] | None = None) -> dict:
     """Export checkpoint ``ckpt`` (or several: an ``Ensemble`` of them, grouped where the
     variant allows) to ONNX at ``out_path``; returns the metadata written (the first
     source's, and with several an ``ensemble`` entry naming each member's run and
     validation). A source may also be a model this project exported: its networks are
-    rebuilt (``onnx_members``), so an ensemble can be written again or grown."""
+    rebuilt (``onnx_members``), so an ensemble can be written again or grown.
+    ``members``: keep only these networks (indices into the sources' networks in order);
+    one kept alone is written with ``member_of`` naming its entry."""
     paths = list(ckpt) if isinstance(ckpt, (list, tuple)) else [ckpt]
     models, entries, meta = _member_sources(paths)
+    if members is not None:
+        bad = [i for i in members if not 0 <= i < len(models)]
+        if bad:
+            raise ValueError(f"members {bad}: the sources hold {len(models)} network(s) "
+                             f"(0-{len(models) - 1})")
+        models, entries = [models[i] for i in members], [entries[i] for i in members]
+    headings = {e.pop("heading") for e in entries}
+    if len(headings) > 1:
+        raise ValueError(f"ensemble members trained for different headings (eq. 9): "
+                         f"{sorted(headings)}; their body frames differ")
+    if members is not None and len(models) == 1:
+        meta["member_of"] = dict(entries[0], sources=[str(p) for p in paths])
     if len({m.variant for m in models}) > 1:
         raise ValueError(f"ensemble members of different variants: "
                          f"{sorted({m.variant for m in models})}")

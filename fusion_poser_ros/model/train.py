@@ -382,6 +382,11 @@ def run(config_path: str | Path | None = None, overrides: dict | None = None,
             return dict(ckpt.get("summary", {}), step_losses=[])
 
     manifest = D.read_manifest(data_dir)
+    heading = manifest.get("heading", bodyframe.DEFAULT_HEADING)
+    if ckpt is not None and ckpt.get("heading", bodyframe.DEFAULT_HEADING) != heading:
+        raise config.ConfigError(f"{last_path}: --resume on shards of another heading "
+                                 f"(eq. 9): trained on {ckpt.get('heading', 'forward')!r}, "
+                                 f"{data_dir} has {heading!r}")
     stored = [int(f) for f in manifest["window_offsets"]]
     offsets = used_offsets(stored, settings.spec, settings.window_offsets)
     train_set = D.load_windows(data_dir, settings.train_parts, offsets, "training",
@@ -441,6 +446,7 @@ def run(config_path: str | Path | None = None, overrides: dict | None = None,
                 "feature_names": list(bodyframe.INPUT_NAMES),
                 "joints": list(skeleton.JOINTS), "sites": list(skeleton.SENSOR_SITES),
                 "uses_standing_height": model.uses_standing_height,
+                "heading": heading,
                 "normalization": {"mean": model.in_mean.tolist(), "std": model.in_std.tolist()},
                 "model_state": model.state_dict(), "optimizer_state": opt.state_dict(),
                 "epoch": epoch, "step_in_epoch": step_in_epoch, "global_step": global_step,

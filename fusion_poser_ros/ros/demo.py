@@ -88,13 +88,14 @@ class Monitor(Node):
         g.latency_ms.append(float(msg.latency_ms))
 
 
-def _truth_at(events: SensorEvents, times: np.ndarray, take_id: str) -> Truth:
-    """Ground truth interpolated at the estimator's frame times (sample clock)."""
+def _truth_at(events: SensorEvents, times: np.ndarray, take_id: str, heading: str) -> Truth:
+    """Ground truth interpolated at the estimator's frame times (sample clock), in body
+    frames of the model's ``heading`` definition (eq. 9)."""
     t_src = events.truth_times
     pos = linear_at(t_src, events.truth.positions, times)
     rq = slerp_at(t_src, events.truth.rotations, times)
     rate = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else events.imu_rate_hz
-    targets = bf.frame_targets(pos, rq, 1.0 / rate)
+    targets = bf.frame_targets(pos, rq, 1.0 / rate, heading)
     return Truth(take_id=take_id, source=events.truth.source, subject=events.truth.subject,
                  rate_hz=rate, frames=np.arange(len(times)), positions=pos, orientations=rq,
                  body_positions=targets.positions, body_orientations=targets.rotations,
@@ -103,12 +104,12 @@ def _truth_at(events: SensorEvents, times: np.ndarray, take_id: str) -> Truth:
 
 
 def _predictions(take_id: str, rate: float, frames: np.ndarray, states, positions,
-                 orientations, velocity, latency) -> Predictions:
+                 orientations, velocity, latency, heading: str) -> Predictions:
     """Predictions in the body frame of the estimated root (as ``replay.collect``)."""
     positions = np.asarray(positions)
     orientations = np.asarray(orientations)
     hips = skeleton.JOINT_INDEX["Hips"]
-    yaw = bf.root_heading(orientations[:, hips])                      # eq. 9
+    yaw = bf.root_heading(orientations[:, hips], heading)             # eq. 9
     body = bf.BodyFrame(yaw=yaw, origin=positions[:, hips])
     return Predictions(
         take_id=take_id, rate_hz=rate, frames=frames, states=np.asarray(states),
@@ -141,15 +142,16 @@ def offline(events: SensorEvents, settings, base: float, end: float
 
 
 def evaluate(events: SensorEvents, stamps, states, positions, orientations, velocity,
-             latency, base: float, standing: float) -> dict:
-    """Metrics of poses (stamps on the player's clock) against the take's ground truth."""
+             latency, base: float, standing: float, heading: str = bf.DEFAULT_HEADING) -> dict:
+    """Metrics of poses (stamps on the player's clock) against the take's ground truth;
+    body frames by the model's ``heading`` (eq. 9)."""
     stamps = np.asarray(stamps, dtype=np.float64)
     if stamps.size == 0:
         return {"frames": 0}
     rate = events.imu_rate_hz / 2.0 if stamps.size < 2 else 1.0 / float(np.median(np.diff(stamps)))
-    truth = _truth_at(events, stamps - base, events.take_id)
+    truth = _truth_at(events, stamps - base, events.take_id, heading)
     pred = _predictions(events.take_id, rate, truth.frames, states, positions, orientations,
-                        velocity, latency)
+                        velocity, latency, heading)
     truth = Truth(**{**truth.__dict__, "rate_hz": rate})
     fm = metrics.take_metrics(pred, truth, standing)
     s = metrics.summarise([fm])["overall"]
@@ -419,10 +421,11 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
     g = monitor.got
     # The session's standing height (eval's --standing session): this take's own.
     standing = posture.standing_height(posture.posture_height(events.truth.positions))
+    heading = est.estimator.heading
     with_pose = [i for i, p in enumerate(g.positions) if len(p)]
     sel = lambda xs: [xs[i] for i in with_pose]                    # noqa: E731
     live = evaluate(events, sel(g.stamp), sel(g.state), sel(g.positions), sel(g.orientations),
-                    sel(g.velocity), sel(g.latency_ms), base, standing)
+                    sel(g.velocity), sel(g.latency_ms), base, standing, heading)
     # The take's last END_S of input is left out of the pose age and the state counts:
     # those frames wait for the silence timeouts once the take ends (100-160 ms more),
     # which a live rig never does (bench_ros leaves the end out too).
@@ -430,16 +433,16 @@ def run(out: Path, take: str = "cmu/amc/13_30", noise: str = "realistic", seed: 
     ref, offline_states = offline(events, settings, base, end)
     keys = sorted(ref)
     off = evaluate(events, keys, *([ref[k][j] for k in keys] for j in range(5)), base,
-                   standing)
+                   standing, heading)
     # Like for like: the frames both have. Live also poses the take's last second, which
     # offline never reaches (nothing ticks it past the last sample), and may shed frames.
     at = {round(float(g.stamp[i]), 6): i for i in with_pose}
     both = [k for k in keys if k in at]
     live_both = evaluate(events, both, *([getattr(g, a)[at[k]] for k in both] for a in
                                           ("state", "positions", "orientations", "velocity",
-                                           "latency_ms")), base, standing)
+                                           "latency_ms")), base, standing, heading)
     off_both = evaluate(events, both, *([ref[k][j] for k in both] for j in range(5)),
-                        base, standing)
+                        base, standing, heading)
     # Age of a pose on arrival: lookahead + processing + DDS, from the pose's own stamp;
     # every pose's age is reported besides.
     stamps = np.array(g.stamp, dtype=np.float64)

@@ -121,6 +121,7 @@ class Estimator:
                                    settings)
         self.model_path = self._model.path
         self.model_info = self._model.info
+        self.heading = self._model.heading      # eq. 9's definition of its body frames
         bones_file = settings.bones_path()
         if bones is None and bones_file is not None:
             bones = body_model.load_bone_offsets(bones_file)
@@ -650,7 +651,7 @@ class Estimator:
         assert calib is not None
         bones = calib.bones(np.stack([f.imu_q for f in frames]))           # tracker world
         acc = bf.imu_to_tracker(calib.phi, np.stack([f.acc for f in frames]), kind="vector")
-        yaw = bf.root_heading(bones[:, bf.PELVIS])                          # eq. 8-9
+        yaw = bf.root_heading(bones[:, bf.PELVIS], self._model.heading)     # eq. 8-9
         head_height = np.array([f.tracker[2] for f in frames])
         x = bf.frame_inputs(head_height, bones, acc, yaw)
         for f, xi, yi in zip(frames, x, yaw, strict=True):

@@ -15,7 +15,13 @@ import numpy as np
 
 from .. import body_proportions, mirror, skeleton
 from .. import bodyframe as bf
-from ..model_metadata import MetadataError, load_metadata, needs_body, needs_standing_height
+from ..model_metadata import (
+    MetadataError,
+    heading,
+    load_metadata,
+    needs_body,
+    needs_standing_height,
+)
 from .settings import EstimatorSettings
 
 MODEL_INPUT = "inputs"
@@ -116,6 +122,9 @@ def check_model(meta: dict, inputs: dict, outputs: list[str], settings: Estimato
         if not ok:
             problems.append(f"body_default: expected {body_proportions.NUM_FEATURES} finite "
                             f"numbers")
+    if heading(meta) not in bf.HEADINGS:
+        problems.append(f"heading: {heading(meta)!r} is not one this runtime knows "
+                        f"({', '.join(bf.HEADINGS)})")
     missing = [o for o in MODEL_OUTPUTS if o not in outputs]
     if missing:
         problems.append(f"missing outputs {missing} (outputs: {outputs})")
@@ -180,6 +189,7 @@ class ModelSession:
         ins = {i.name: ["batch", *i.shape[1:]] for i in self._session.get_inputs()}
         outs = [o.name for o in self._session.get_outputs()]
         check_model(self.info, ins, outs, settings, path)
+        self.heading = heading(self.info)       # eq. 9's definition the model was trained for
         self.needs_standing = MODEL_STANDING in ins
         self.needs_body = MODEL_BODY in ins
         # Without a bone file: the default skeleton the model was trained with (its

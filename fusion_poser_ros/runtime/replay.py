@@ -140,7 +140,8 @@ def collect(estimator: Estimator, streams, outputs: list[PoseEstimate]
         latency_ms=np.array([p.latency_ms for p in poses]),
         padded=np.array([p.padded for p in poses], dtype=bool), trace=trace)
     truth_take = streams.truth
-    targets = bf.frame_targets(truth_take.positions, truth_take.rotations, 1.0 / rate)
+    targets = bf.frame_targets(truth_take.positions, truth_take.rotations, 1.0 / rate,
+                               estimator.heading)      # the body frame the model predicts in
     truth = Truth(
         take_id=truth_take.take_id, source=truth_take.source, subject=truth_take.subject,
         rate_hz=rate, frames=idx, positions=truth_take.positions[idx],

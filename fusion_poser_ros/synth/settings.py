@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import bodyframe as bf
 from .. import config, skeleton
 from .. import rotations as rot
 
@@ -170,6 +171,7 @@ class SynthSettings:
     sites: dict[str, SiteSettings] = field(default_factory=dict)
     tracker: SiteSettings = field(default_factory=lambda: SiteSettings(bone="Head"))
     calibration_s: float = 1.0      # heading calibration (eq. 7) over the first seconds
+    heading: str = "forward"        # eq. 9's yaw of the body frame (bodyframe.HEADINGS)
     profiles: dict[str, NoiseProfile] = field(
         default_factory=lambda: {"clean": NoiseProfile()})
     body_shapes: BodyShapeSettings = field(default_factory=BodyShapeSettings)
@@ -214,6 +216,9 @@ class SynthSettings:
         if self.calibration_s < 0:
             raise config.ConfigError(f"{where}.calibration_s: must be >= 0")
         self.body_shapes.check(f"{where}.body_shapes")
+        if self.heading not in bf.HEADINGS:
+            raise config.ConfigError(f"{where}.heading: {self.heading!r} is not one of "
+                                     f"{', '.join(bf.HEADINGS)}")
 
 
 def load_settings(path: str | Path | None = None, section: str | None = None) -> SynthSettings:

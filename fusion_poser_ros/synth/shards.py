@@ -112,7 +112,8 @@ def make_shard(ref: MocapRef, config_path: Path | None, noise_profile: str, seed
 def streams_shard(streams: sensors.SensorStreams, settings) -> tuple[dict[str, np.ndarray], dict]:
     """Windowed shard arrays of one take's sensor streams (synthesized, or rebuilt from a
     recorded bag by ``ros.bags.export``) and the metadata that comes from the streams."""
-    inputs, targets = bf.body_frame_features(streams, calibration_s=settings.calibration_s)
+    inputs, targets = bf.body_frame_features(streams, calibration_s=settings.calibration_s,
+                                             heading=settings.heading)
     # A window reaching back further than the calibration is padded for the frames the
     # estimator poses (from the calibration's end on), as it pads them; shorter windows
     # (the shipped 15 frames, within the 30 calibration frames) are never padded.
@@ -319,5 +320,6 @@ def build_manifest(metas: list[dict], failures: list[dict], fp: str, noise_profi
         takes.append(entry)
     return {"version": SHARD_VERSION, "fingerprint": fp, "noise": noise_profile, "seed": seed,
             "window_offsets": list(settings.window_offsets), "rate_hz": settings.rate_hz,
-            "feature_names": list(bf.INPUT_NAMES), "standing_height_m": standing,
+            "heading": settings.heading, "feature_names": list(bf.INPUT_NAMES),
+            "standing_height_m": standing,
             "totals": totals, "takes": takes, "failures": failures, "elapsed_s": elapsed}
