@@ -69,7 +69,9 @@ def test_half_storage_halves_the_file_and_keeps_the_outputs(trained, shards, tmp
     full, half = tmp_path / "full.onnx", tmp_path / "half.onnx"
     E.export(trained, full)
     meta = E.export(trained, half, half=True)
-    assert half.stat().st_size < 0.6 * full.stat().st_size
+    # the weights halve; the metadata (the training config, ~1/10 of this tiny model) not
+    m = len(json.dumps(load_metadata(full)))
+    assert half.stat().st_size - m < 0.6 * (full.stat().st_size - m)
     assert load_metadata(half)["weights_storage"] == E.HALF_NOTE == meta["weights_storage"]
     assert "weights_storage" not in load_metadata(full)
     model, _ = T.model_from_checkpoint(trained)
@@ -203,6 +205,18 @@ def test_an_exported_ensemble_gives_back_its_networks_and_grows(trained, shards,
         want = E.Ensemble(nets)(*args)
     for g, w in zip(got, want, strict=True):
         np.testing.assert_allclose(g, w.numpy(), atol=TOL)
+    # One member on its own (`export --members`): that network alone, named.
+    alone = tmp_path / "member1.onnx"
+    meta = E.export(grown, alone, members=[1])
+    assert "ensemble" not in meta and meta["member_of"]["seed"] == 1
+    got = E.onnx_session(alone).run(None, {"inputs": args[0].numpy(),
+                                           "standing_height": args[1].numpy()})
+    with torch.no_grad():
+        want = nets[1](*args)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g, w.numpy(), atol=TOL)
+    with pytest.raises(ValueError, match=r"members \[3\]: the sources hold 3"):
+        E.export(grown, tmp_path / "none.onnx", members=[3])
     # A graph that computes something else than its weights say is refused, by name.
     proto = onnx.load(str(grown))
     next(n for n in proto.graph.node if n.op_type == "Sigmoid").op_type = "Tanh"

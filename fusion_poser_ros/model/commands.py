@@ -65,7 +65,8 @@ def cmd_export(args: argparse.Namespace) -> int:
         from .export import export
     except ImportError as e:
         raise SystemExit(f"{TORCH_MISSING} ({e})") from None
-    meta = export(args.checkpoint, args.out, half=args.half, int8=args.int8)
+    meta = export(args.checkpoint, args.out, half=args.half, int8=args.int8,
+                  members=args.members)
     members = f" (an ensemble of {len(meta['ensemble'])})" if "ensemble" in meta else ""
     print(f"wrote {args.out}: variant {meta['variant']}{members}, window "
           f"{meta['window_offsets']} "
@@ -99,6 +100,16 @@ def add_train_parser(sub) -> argparse.ArgumentParser:
                       "resumable with --resume"))
 
 
+def _member_list(text: str) -> list[int]:
+    try:
+        members = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected member numbers such as 0,2") from None
+    if not members or min(members) < 0 or len(set(members)) != len(members):
+        raise argparse.ArgumentTypeError(f"{text!r}: distinct member numbers >= 0")
+    return members
+
+
 def add_export_parser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser("export", help="checkpoint -> ONNX model with metadata")
     p.add_argument("checkpoint", type=Path, nargs="+",
@@ -111,5 +122,8 @@ def add_export_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--int8", action="store_true",
                    help="the LSTMs' weights as int8 (ONNX Runtime dynamic quantisation: "
                         "faster live, per pose; the rest as --half says)")
+    p.add_argument("--members", type=_member_list, metavar="I,J,...",
+                   help="keep only these networks (0-based, in the order the sources list "
+                        "them): e.g. one member of an exported ensemble on its own")
     p.set_defaults(func=cmd_export)
     return p
