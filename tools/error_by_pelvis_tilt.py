@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     for f in caches:
         with np.load(f, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
-            frames, mpjpe = z["frames"], z["mpjpe_mm"]
+            frames, mpjpe, world = z["frames"], z["mpjpe_mm"], z["global_mpjpe_mm"]
         ref = refs.get(meta["take_id"])
         if ref is None:
             print(f"{f.name}: take {meta['take_id']} not in the data; skipped", file=sys.stderr)
@@ -58,15 +58,17 @@ def main(argv: list[str] | None = None) -> int:
                       take.num_frames - 1)
         fwd = rot.rotate(take.rotations[idx, 0], np.array([1.0, 0.0, 0.0]))
         rows[source_group(meta["source"])].append(
-            np.stack([np.hypot(fwd[:, 0], fwd[:, 1]), mpjpe], axis=1))
-    print("source | pelvis forward axis on the ground | frames | MPJPE mm")
+            np.stack([np.hypot(fwd[:, 0], fwd[:, 1]), mpjpe, world], axis=1))
+    # MPJPE is in each pose's body frame, whose heading the model's definition (eq. 9)
+    # sets; the tracking frame's is the same for every definition.
+    print("source | pelvis forward axis on the ground | frames | MPJPE mm | tracking-frame mm")
     for source, parts in sorted(rows.items()):
         a = np.concatenate(parts)
         for lo, hi in BINS:
             m = (a[:, 0] >= lo) & (a[:, 0] < hi)
-            err = f"{a[m, 1].mean():.1f}" if m.any() else "-"
+            err = f"{a[m, 1].mean():.1f} | {a[m, 2].mean():.1f}" if m.any() else "- | -"
             print(f"{source} | {lo:.2f}-{min(hi, 1.0):.2f} | {int(m.sum())} | {err}")
-        print(f"{source} | all | {len(a)} | {a[:, 1].mean():.1f}")
+        print(f"{source} | all | {len(a)} | {a[:, 1].mean():.1f} | {a[:, 2].mean():.1f}")
     return 0
 
 
