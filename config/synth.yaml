@@ -52,10 +52,11 @@ tracker:                         # head tracker (HMD): between the eyes, axes as
   mounting_deg: [0.0, 0.0, 0.0]
 
 calibration_s: 1.0               # eq. 7 heading calibration averages the first second
-# Eq. 9's heading of the body frame T(t): forward (the paper's: the pelvis forward axis on
-# the ground, degenerate lying on the back or front) or twist (the pelvis's twist about the
-# vertical, defined lying down too). The shards and every model trained on them carry it.
-heading: forward
+# Eq. 9's heading of the body frame T(t): twist (the pelvis's twist about the vertical,
+# defined lying down too; the shipped models since session 11) or forward (the paper's: the
+# pelvis forward axis on the ground, degenerate lying on the back or front; HDM05's lying
+# frames 171 -> 64 mm with twist, docs/results.md). Shards and models carry it.
+heading: twist
 
 # Body-shape augmentation (synth/body_shape.py): every take of `parts` also as
 # `realisations` more shards, each on a random skeleton (overall size and seven bone

@@ -49,7 +49,9 @@ INPUT_NAMES: tuple[str, ...] = ("head_height",) + tuple(
     for c in ("qw", "qx", "qy", "qz", "ax", "ay", "az"))
 PELVIS = skeleton.SENSOR_SITES.index("pelvis")
 HEADINGS = ("forward", "twist")
-DEFAULT_HEADING = "forward"     # the paper's; the models shipped before session 11
+# The paper's: what a manifest, checkpoint or model that names no heading was made with
+# (all before session 11); synth's default is config/synth.yaml's (twist).
+DEFAULT_HEADING = "forward"
 HEAD = skeleton.SENSOR_SITES.index("head")
 
 

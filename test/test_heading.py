@@ -68,7 +68,8 @@ def test_twist_shards_train_and_export_a_twist_model(data, twist, tmp_path):
 
 def test_members_of_two_headings_make_no_ensemble(data, twist, tmp_path):
     _, _, twist_ckpt = twist
-    _, forward_shards = make_bandai_shards(data, tmp_path / "forward", TAKES)
+    _, forward_shards = make_bandai_shards(data, tmp_path / "forward", TAKES,
+                                           _synth_config(tmp_path, "forward"))
     forward_ckpt = train_tiny(forward_shards, tmp_path / "forward_run")
     assert T.load_checkpoint(forward_ckpt)["heading"] == bf.DEFAULT_HEADING
     with pytest.raises(ValueError, match="different headings"):

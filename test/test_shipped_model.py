@@ -4,7 +4,7 @@ import numpy as np
 
 from fusion_poser_ros.evaluation import metrics as M
 from fusion_poser_ros.mocap import sources
-from fusion_poser_ros.model_metadata import load_metadata
+from fusion_poser_ros.model_metadata import heading, load_metadata
 from fusion_poser_ros.paths import REPO_ROOT
 from fusion_poser_ros.runtime import replay
 from fusion_poser_ros.runtime.estimator import Estimator
@@ -21,6 +21,10 @@ def test_shipped_model_metadata_and_card():
     meta = load_metadata(MODEL)
     assert meta["rate_hz"] == load_settings().rate_hz
     assert meta["window_offsets"] == list(load_settings().window_offsets)
+    # trained on shards of the shipped synth config's body frame (eq. 9), live model too:
+    # `synth` then `train` with the defaults make models like these
+    live = REPO_ROOT / "models" / "fusion_poser_low_latency_int8.onnx"
+    assert heading(meta) == heading(load_metadata(live)) == load_settings().heading
     assert (REPO_ROOT / "models" / "MODEL_CARD.md").read_text().count("CC BY-NC 4.0")
     assert MODEL.stat().st_size < 10 * 2**20
 

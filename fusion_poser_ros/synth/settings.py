@@ -171,7 +171,7 @@ class SynthSettings:
     sites: dict[str, SiteSettings] = field(default_factory=dict)
     tracker: SiteSettings = field(default_factory=lambda: SiteSettings(bone="Head"))
     calibration_s: float = 1.0      # heading calibration (eq. 7) over the first seconds
-    heading: str = "forward"        # eq. 9's yaw of the body frame (bodyframe.HEADINGS)
+    heading: str = "twist"          # eq. 9's yaw of the body frame (bodyframe.HEADINGS)
     profiles: dict[str, NoiseProfile] = field(
         default_factory=lambda: {"clean": NoiseProfile()})
     body_shapes: BodyShapeSettings = field(default_factory=BodyShapeSettings)
