@@ -263,18 +263,14 @@ def root_orientation(pelvis_q: Array, pelvis_q_c: Array, phi: float, root_q_c: A
     return bone_orientation(pelvis_q, phi, offset)
 
 
-def check_heading(heading: str, where: str = "heading") -> str:
-    if heading not in HEADINGS:
-        raise ValueError(f"{where}: {heading!r} is not a heading definition "
-                         f"(known: {', '.join(HEADINGS)})")
-    return heading
-
-
 def root_heading(root_q: Array, heading: str = DEFAULT_HEADING) -> Array:
     """Eq. 9: theta_y* = the yaw of R_root(t), by the ``heading`` definition (``HEADINGS``)."""
-    if check_heading(heading) == "twist":
+    if heading == "twist":
         return rot.twist_yaw(root_q)
-    return rot.yaw(root_q)
+    if heading == "forward":
+        return rot.yaw(root_q)
+    raise ValueError(f"heading: {heading!r} is not a heading definition "
+                     f"(known: {', '.join(HEADINGS)})")
 
 
 @dataclass

@@ -256,13 +256,15 @@ def export_model(model: PoseNet | Ensemble | GroupedEnsemble, metadata: dict,
     return write_atomic(out_path, proto.SerializeToString())
 
 
-def _member_sources(paths: list) -> tuple[list[PoseNet], list[dict], dict]:
-    """(networks, their ensemble entries, the first source's metadata) of checkpoints and
-    exported models (``onnx_members``: an ensemble's members are each an entry)."""
+def _member_sources(paths: list) -> tuple[list[PoseNet], list[dict], list[str], dict]:
+    """(networks, their ensemble entries, their headings (eq. 9), the first source's
+    metadata) of checkpoints and exported models (``onnx_members``: an ensemble's members
+    are each an entry)."""
     from .onnx_members import members_from_onnx
 
     models: list[PoseNet] = []
     entries: list[dict] = []
+    headings: list[str] = []
     base: dict | None = None
     for p in paths:
         p = Path(p)
@@ -270,12 +272,10 @@ def _member_sources(paths: list) -> tuple[list[PoseNet], list[dict], dict]:
             ms, meta = members_from_onnx(p)
             models += ms
             cfg = meta["training"]["config"]
-            entries += [dict(e, heading=model_metadata.heading(meta))
-                        for e in meta.get("ensemble") or [{
-                            "checkpoint": f"{Path(cfg.get('out_dir') or '?').name} "
-                                          f"(from {p.name})",
-                            "seed": cfg.get("seed"),
-                            "best_val": meta["training"].get("best_val")}]]
+            entries += meta.get("ensemble") or [{
+                "checkpoint": f"{Path(cfg.get('out_dir') or '?').name} (from {p.name})",
+                "seed": cfg.get("seed"), "best_val": meta["training"].get("best_val")}]
+            headings += [model_metadata.heading(meta)] * len(ms)
             if base is None:
                 base = {k: v for k, v in meta.items()
                         if k not in ("ensemble", "weights_storage", "member_of")}
@@ -284,12 +284,12 @@ def _member_sources(paths: list) -> tuple[list[PoseNet], list[dict], dict]:
             c = load_checkpoint(p)
             models.append(model_from_checkpoint(c)[0])
             entries.append({"checkpoint": p.parent.name + "/" + p.name,
-                            "seed": c["config"].get("seed"), "best_val": c.get("best"),
-                            "heading": c.get("heading", bodyframe.DEFAULT_HEADING)})
+                            "seed": c["config"].get("seed"), "best_val": c.get("best")})
+            headings.append(c.get("heading", bodyframe.DEFAULT_HEADING))
             if base is None:
                 base = build_metadata(models[-1], c)
     assert base is not None
-    return models, entries, base
+    return models, entries, headings, base
 
 
 def export(ckpt: str | Path | list, out_path: str | Path, half: bool = False,
@@ -302,17 +302,17 @@ def export(ckpt: str | Path | list, out_path: str | Path, half: bool = False,
     ``members``: keep only these networks (indices into the sources' networks in order);
     one kept alone is written with ``member_of`` naming its entry."""
     paths = list(ckpt) if isinstance(ckpt, (list, tuple)) else [ckpt]
-    models, entries, meta = _member_sources(paths)
+    models, entries, headings, meta = _member_sources(paths)
     if members is not None:
         bad = [i for i in members if not 0 <= i < len(models)]
         if bad:
             raise ValueError(f"members {bad}: the sources hold {len(models)} network(s) "
                              f"(0-{len(models) - 1})")
         models, entries = [models[i] for i in members], [entries[i] for i in members]
-    headings = {e.pop("heading") for e in entries}
-    if len(headings) > 1:
+        headings = [headings[i] for i in members]
+    if len(set(headings)) > 1:
         raise ValueError(f"ensemble members trained for different headings (eq. 9): "
-                         f"{sorted(headings)}; their body frames differ")
+                         f"{sorted(set(headings))}; their body frames differ")
     if members is not None and len(models) == 1:
         meta["member_of"] = dict(entries[0], sources=[str(p) for p in paths])
     if len({m.variant for m in models}) > 1:
