@@ -21,6 +21,8 @@ lr_min_ratio: 0.05
 warmup_steps: 100
 weight_decay: 0.0
 grad_clip: 1.0          # max gradient norm (0: off)
+ema_decay: 0.0          # > 0: validate, keep and export an exponential moving average of the
+                        # weights (decay per step; warm-up (1 + t) / (10 + t)); 0: off
 seed: 0
 threads: 0              # torch threads per process (0: torch's default); 1 under torchrun on 2 cores
 max_steps: 0            # stop after this many optimiser steps (0: no limit)

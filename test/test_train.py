@@ -209,3 +209,58 @@ def test_weighted_sampling_is_seeded_split_across_ranks_and_trains(shards, tmp_p
                                                        "sampling.low_pose_weight": 3.0})
     s = T.run(cfg, over, quiet=True)
     assert s["history"][0]["val"]["windows"] > 50 and s["global_step"] >= 1
+
+
+def test_weight_average_is_kept_validated_and_resumes_exactly(shards, tmp_path):
+    """ema_decay: best.pt and last.pt hold the average (what validation measured and export
+    reads), the trained weights ride along, and an interrupted run resumes to the same
+    average as an uninterrupted one."""
+    cfg, over = _config(tmp_path / "a", shards, epochs=2, ema_decay=0.9)
+    full = T.run(cfg, over, quiet=True)
+    last = T.load_checkpoint(tmp_path / "a" / "run" / "last.pt")
+    avg, trained = last["model_state"], last["train_state"]
+    moved = [k for k in avg if avg[k].is_floating_point() and not torch.equal(avg[k], trained[k])]
+    assert moved and "in_mean" not in moved        # weights averaged, normalisation shared
+    assert all("val_trained" in h for h in full["history"])
+    model, _ = T.model_from_checkpoint(full["best"])
+    val = D.load_windows(shards, ["val"], model.window_offsets, "validation")
+    again = T.validate(model, val, from_plain(last["config"]), T.World())
+    best_epoch = full["best_val"]["epoch"]
+    assert again["mpjpe_mm"] == pytest.approx(full["history"][best_epoch - 1]["val"]["mpjpe_mm"],
+                                              rel=1e-5)
+    assert again["mpjpe_mm"] != pytest.approx(
+        full["history"][best_epoch - 1]["val_trained"]["mpjpe_mm"], rel=1e-5)
+
+    cfg, over = _config(tmp_path / "b", shards, epochs=2, ema_decay=0.9)
+    stop_at = full["global_step"] // 2 + 1
+
+    def ctrl_c(step, loss):
+        if step == stop_at:
+            signal.raise_signal(signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt):
+        T.run(cfg, over, step_callback=ctrl_c, quiet=True)
+    T.run(cfg, over, resume=True, quiet=True)
+    resumed = T.load_checkpoint(tmp_path / "b" / "run" / "last.pt")["model_state"]
+    for k, v in avg.items():
+        torch.testing.assert_close(resumed[k], v, rtol=1e-5, atol=1e-6, msg=k)
+    with pytest.raises(ConfigError, match="ema_decay"):
+        T.run(cfg, dict(over, ema_decay=0.5), resume=True, quiet=True)
+
+
+def test_resume_of_a_checkpoint_older_than_a_setting(shards, tmp_path):
+    """A checkpoint written before a setting existed resumes: the missing key means what
+    the run did without it (its default), not a changed config."""
+    cfg, over = _config(tmp_path, shards, epochs=2)
+
+    def ctrl_c(step, loss):
+        if step == 2:
+            signal.raise_signal(signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt):
+        T.run(cfg, over, step_callback=ctrl_c, quiet=True)
+    path = tmp_path / "run" / "last.pt"
+    ckpt = T.load_checkpoint(path)
+    del ckpt["config"]["ema_decay"]
+    T.atomic_save(ckpt, path)
+    assert T.run(cfg, over, resume=True, quiet=True)["global_step"] > 2

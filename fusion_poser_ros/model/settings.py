@@ -213,6 +213,9 @@ class TrainSettings:
     warmup_steps: int = 100
     weight_decay: float = 0.0
     grad_clip: float = 1.0              # max gradient norm (0: off)
+    # > 0: the weights validated, kept (best.pt) and exported are an exponential moving
+    # average of the trained ones, updated every step with this decay; 0: the trained ones
+    ema_decay: float = 0.0
     seed: int = 0
     threads: int = 0                    # torch intra-op threads per process (0: torch default)
     max_steps: int = 0                  # stop after this many optimiser steps (0: no limit)
@@ -234,6 +237,8 @@ class TrainSettings:
             raise config.ConfigError(f"{where}: epochs and batch_size must be >= 1")
         if self.lr <= 0:
             raise config.ConfigError(f"{where}.lr: must be > 0")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise config.ConfigError(f"{where}.ema_decay: must be in [0, 1) (0: off)")
         if "test" in self.train_parts or "test" in self.val_parts:
             raise config.ConfigError(f"{where}: the test split is never used for training, "
                                      f"normalisation or model selection")

@@ -12,6 +12,9 @@
   the full config, the normalisation, the window offsets used, the feature names and a data
   summary. ``resume=True`` continues from ``last.pt``; the config must match the one it
   was trained with except for epochs, max_steps, threads and out_dir.
+- ``ema_decay`` > 0: what is validated, kept and exported (``model_state``) is a moving
+  average of the weights; the trained ones ride along as ``train_state`` for resuming,
+  and each epoch's validation of them is in the history (``val_trained``) beside it.
 - Split hygiene: training and validation takes are checked against the committed split
   (``data.check_takes``); normalisation statistics come from the training set only.
 - Distributed: under ``torchrun --nproc_per_node=N`` (env WORLD_SIZE > 1) it runs
@@ -24,6 +27,7 @@ Run directly: ``python -m fusion_poser_ros.model.train --config config/train.yam
 from __future__ import annotations
 
 import argparse
+import copy
 import math
 import os
 import pickle
@@ -271,6 +275,27 @@ def _config_diff(a: dict, b: dict, prefix: str = "") -> list[str]:
 # the loop
 
 
+class WeightAverage:
+    """An exponential moving average of a network's weights (``ema_decay``), updated after
+    every optimiser step; its decay warms up as (1 + t) / (10 + t) so that the random
+    initial weights are forgotten within the first hundred steps."""
+
+    def __init__(self, model: PoseNet, decay: float):
+        self.decay = decay
+        self.model = copy.deepcopy(model)
+        self.model.eval()
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+
+    @torch.no_grad()
+    def update(self, model: PoseNet, step: int) -> None:
+        d = min(self.decay, (1.0 + step) / (10.0 + step))
+        for a, p in zip(self.model.parameters(), model.parameters(), strict=True):
+            a.lerp_(p.detach(), 1.0 - d)
+        for a, b in zip(self.model.buffers(), model.buffers(), strict=True):
+            a.copy_(b)
+
+
 class _StopFlag:
     """First SIGINT (Ctrl-C) or SIGTERM: finish the step, save, stop. Second: abort at once.
 
@@ -373,7 +398,9 @@ def run(config_path: str | Path | None = None, overrides: dict | None = None,
         if not last_path.exists():
             raise FileNotFoundError(f"{last_path}: nothing to resume (train without --resume)")
         ckpt = load_checkpoint(last_path)
-        diff = _config_diff(ckpt["config"], config.to_dict(settings))
+        # Filled with defaults first: a key added since means what the run did without it.
+        diff = _config_diff(config.to_dict(from_plain(ckpt["config"], str(last_path))),
+                            config.to_dict(settings))
         if diff:
             raise config.ConfigError(f"{last_path}: --resume with a different config: "
                                      + "; ".join(diff))
@@ -402,7 +429,12 @@ def run(config_path: str | Path | None = None, overrides: dict | None = None,
         if model.uses_body:
             model.set_body_normalization(*D.body_normalization(train_set))
     else:
-        model.load_state_dict(ckpt["model_state"])
+        # With ema_decay, model_state holds the average and train_state the trained weights.
+        model.load_state_dict(ckpt.get("train_state", ckpt["model_state"]))
+    average = WeightAverage(model, settings.ema_decay) if settings.ema_decay > 0 else None
+    if average is not None and ckpt is not None:
+        average.model.load_state_dict(ckpt["model_state"])
+    kept = average.model if average is not None else model     # validated, saved, exported
     net = DistributedDataParallel(model) if world.distributed else model
     opt = torch.optim.Adam(model.parameters(), lr=settings.lr,
                            weight_decay=settings.weight_decay)
@@ -448,7 +480,8 @@ def run(config_path: str | Path | None = None, overrides: dict | None = None,
                 "uses_standing_height": model.uses_standing_height,
                 "heading": heading,
                 "normalization": {"mean": model.in_mean.tolist(), "std": model.in_std.tolist()},
-                "model_state": model.state_dict(), "optimizer_state": opt.state_dict(),
+                "model_state": kept.state_dict(), "optimizer_state": opt.state_dict(),
+                **({"train_state": model.state_dict()} if average is not None else {}),
                 "epoch": epoch, "step_in_epoch": step_in_epoch, "global_step": global_step,
                 "best": best, "history": history, "data": data_summary,
                 "complete": complete, "torch_version": str(torch.__version__),
@@ -486,6 +519,8 @@ def run(config_path: str | Path | None = None, overrides: dict | None = None,
                     torch.nn.utils.clip_grad_norm_(model.parameters(), settings.grad_clip)
                 opt.step()
                 global_step += 1
+                if average is not None:
+                    average.update(model, global_step)
                 dt = time.perf_counter() - t0
                 t_epoch += dt
                 ep_windows += len(idx)
@@ -517,12 +552,16 @@ def run(config_path: str | Path | None = None, overrides: dict | None = None,
                 say(f"saved {last_path} at epoch {epoch + 1}, step {step_in_epoch + 1}/"
                     f"{steps_per_epoch}" + ("; resume with --resume" if stopped else ""))
                 break
-            val = validate(model, val_set, settings, world)
+            val = validate(kept, val_set, settings, world)
+            trained = validate(model, val_set, settings, world) if average is not None \
+                else None
             throughput = ep_windows * world.size / max(t_epoch, 1e-9)
             rec = {"epoch": epoch + 1, "step": global_step,
                    "train_loss": ep_loss / max(ep_n, 1), "val": val,
                    "train_windows_per_s": throughput, "lr": lr_at(global_step, total_steps,
                                                                   settings)}
+            if trained is not None:
+                rec["val_trained"] = trained
             history.append(rec)
             key = SELECT_KEYS[settings.select_by]
             score = val.get(key, float("inf"))
@@ -544,7 +583,9 @@ def run(config_path: str | Path | None = None, overrides: dict | None = None,
                 f" (lab mean {val.get('lab_mean_mpjpe_mm', float('nan')):.1f}: {labs})"
                 + (f" (low poses {low:.1f})" if low is not None else "")
                 + f"  angle {val.get('angle_deg', float('nan')):.1f} deg  "
-                f"{throughput:,.0f} windows/s" + ("  *best" if improved else ""))
+                + (f"(trained weights: lab mean {trained.get('lab_mean_mpjpe_mm', math.nan):.1f}"
+                   f", angle {trained.get('angle_deg', math.nan):.1f})  " if trained else "")
+                + f"{throughput:,.0f} windows/s" + ("  *best" if improved else ""))
     summary = {"variant": settings.variant, "out_dir": str(out), "last": str(last_path),
                "best": str(best_path), "best_val": best, "epochs_done": epoch,
                "global_step": global_step, "train_windows_per_s":
