@@ -19,7 +19,8 @@ every BodyPose. Printed per N:
   pose stamp - lookahead, i.e. processing + DDS both ways + the wait for the slowest sensor
   to pass the frame (up to one IMU period);
 - output rate per body (poses/s, 30 expected) and CPU per body (the node's process CPU
-  seconds per wall second, from /proc), and the rig's CPU;
+  seconds per wall second, from /proc), and the rig's CPU; idle CPU per body: the same
+  over the 3 s after the rig stopped (sensors silent, the nodes waiting for them);
 - how late the rig itself published (p50, p99 ms after each sample's stamp): one Python
   process publishing every body's sensors falls behind first, and its lateness is in
   every pose's age.
@@ -54,6 +55,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 TAKE = "bandai1/data/dataset-1_walk_normal_001.bvh"
+IDLE_SECONDS = 3.0
 
 
 def cpu_seconds(pid: int) -> float:
@@ -214,6 +216,10 @@ def run(n: int, take: str, seconds: float, env: dict, config: Path,
         wall = time.monotonic() - wall0
         cpu = [cpu_seconds(p.pid) - c for p, c in zip(nodes, cpu0, strict=True)]
         time.sleep(1.5)             # the last poses and one more diagnostics round
+        # The nodes with their sensors silent (a rig switched off, a node started first).
+        idle0 = [cpu_seconds(p.pid) for p in nodes]
+        time.sleep(IDLE_SECONDS)
+        idle = [cpu_seconds(p.pid) - c for p, c in zip(nodes, idle0, strict=True)]
     finally:
         for p in nodes:
             p.send_signal(signal.SIGINT)
@@ -255,6 +261,7 @@ def run(n: int, take: str, seconds: float, env: dict, config: Path,
             "poses_per_s_min": float(min(rates)) if rates else 0.0,
             "poses_skipped_per_body": float(np.mean(skipped)) if skipped else 0.0,
             "cpu_per_body": float(np.sum(cpu) / n / wall), "rig_cpu": rig_cpu / wall,
+            "idle_cpu_per_body": float(np.sum(idle) / n / IDLE_SECONDS),
             "rig_late_p50_ms": rig_late[0], "rig_late_p99_ms": rig_late[1],
             "bodies_reporting": len(diags)}
 
@@ -306,7 +313,8 @@ def main() -> int:
           f"{', JointState subscribed' if args.joint_states else ''}"
           f"{''.join(' -p ' + p for p in args.param)}")
     print("bodies | per process | processing p50 / p99 ms | age - lookahead p50 / p99 ms | "
-          "poses/s (min) | skipped per body | CPU per body | rig CPU | rig late p50 / p99 ms")
+          "poses/s (min) | skipped per body | CPU per body | rig CPU | rig late p50 / p99 ms | "
+          "idle CPU per body")
     from fusion_poser_ros.cpu_load import CpuLoad
 
     rows = []
@@ -323,7 +331,8 @@ def main() -> int:
               f"{r['poses_per_s_min']:5.1f} | {r['poses_skipped_per_body']:5.0f} | "
               f"{100 * r['cpu_per_body']:5.1f} % | "
               f"{100 * r['rig_cpu']:5.1f} % | {r['rig_late_p50_ms']:6.1f} / "
-              f"{r['rig_late_p99_ms']:6.1f}", flush=True)
+              f"{r['rig_late_p99_ms']:6.1f} | {100 * r['idle_cpu_per_body']:5.1f} %",
+              flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
     return 0

@@ -445,3 +445,13 @@ def test_inputs_node_has_a_name_of_its_own(ros_env, tmp_path):
     finally:
         kill_all([proc], listener)
     assert rc == 0, out[-2000:]
+
+
+def test_the_poller_wakes_less_often_only_while_every_input_is_silent():
+    from fusion_poser_ros.ros import estimator_node as en
+
+    assert en.poll_period(0.005, 0.0) == 0.005                  # streaming: as configured
+    assert en.poll_period(0.005, en.IDLE_AFTER_S - 1e-3) == 0.005
+    assert en.poll_period(0.005, en.IDLE_AFTER_S) == en.IDLE_POLL_PERIOD_S
+    assert en.poll_period(0.005, math.inf) == en.IDLE_POLL_PERIOD_S   # never heard of
+    assert en.poll_period(0.3, math.inf) == 0.3                # never more often than asked

@@ -102,10 +102,23 @@ def default_calibration_dir() -> Path:
     return Path(home) / "fusion_poser_ros" / "calibrations"
 
 
+# With every input of every body silent this long, the poller wakes this often instead
+# (a node waiting for its sensors cost 4 % of a core polling at 5 ms; the first sample
+# after a silence waits at most IDLE_POLL_PERIOD_S more, and by then every IMU is lost).
+IDLE_AFTER_S = 1.0
+IDLE_POLL_PERIOD_S = 0.05
+
+
+def poll_period(period: float, silent_s: float) -> float:
+    """How long the poller sleeps, inputs having been silent for ``silent_s``."""
+    return max(period, IDLE_POLL_PERIOD_S) if silent_s >= IDLE_AFTER_S else period
+
+
 class InputPoller:
     """One thread taking the queued inputs of every estimator node of a process, each
-    ``period`` s. Several bodies in one process share it: a thread per body woke as often
-    and fought the others for the GIL at every wake-up."""
+    ``period`` s (``poll_period``: less often while every input is silent). Several bodies
+    in one process share it: a thread per body woke as often and fought the others for
+    the GIL at every wake-up."""
 
     def __init__(self):
         self.period = math.inf
@@ -124,10 +137,14 @@ class InputPoller:
             self._thread.start()
 
     def _run(self) -> None:
-        while self.nodes and not self._stop.wait(self.period):
+        while self.nodes and not self._stop.wait(self._sleep()):
             for node in list(self.nodes):
                 if not node.poll_once():
                     self.nodes.remove(node)
+
+    def _sleep(self) -> float:
+        newest = max((n.last_receive for n in self.nodes), default=-math.inf)
+        return poll_period(self.period, time.perf_counter() - newest)
 
     def stop(self) -> None:
         self._stop.set()
