@@ -29,10 +29,8 @@ import threading
 import time
 from typing import Any
 
-import rclpy
 import serial
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Imu
@@ -44,6 +42,7 @@ from ..drivers.samples import ImuSample, as_specific_force
 from ..drivers.settings import DriverSettings, driver_from_dict, load_live_settings
 from . import wire
 from .parameters import ParameterSpec, declare_checked
+from .spinning import run_node
 
 DEFAULT_NODE_NAME = "serial_driver"
 # Expected type of every parameter (float also takes an integer: `-p x:=1` is an integer).
@@ -135,6 +134,10 @@ def settings_from_parameters(values: dict[str, Any], node_name: str) -> DriverSe
 class SerialDriverNode(Node):
     def __init__(self, node_name: str = DEFAULT_NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        # Before the parameters are read: a node that refuses them is still destroyed.
+        self._stop = threading.Event()
+        self._reader = threading.Thread(target=self._read_loop, name="serial_reader",
+                                        daemon=True)
         self.settings = self._read_parameters()
         s = self.settings
         self.parser = make_parser(s.protocol, s.clock_wrap_ticks)
@@ -154,9 +157,6 @@ class SerialDriverNode(Node):
         self._published = 0
         self._last_sample_wall = 0.0
         self._last_diagnosis: str | None = None
-        self._stop = threading.Event()
-        self._reader = threading.Thread(target=self._read_loop, name="serial_reader",
-                                        daemon=True)
         self.create_timer(STATUS_PERIOD_S, self._publish_status)
         self.get_logger().info(
             f"{s.protocol} on {s.port} at {s.baud} baud: "
@@ -309,6 +309,10 @@ class SerialDriverNode(Node):
         if self._reader.is_alive():
             self._reader.join(timeout=2.0)
 
+    def destroy_node(self) -> None:
+        self.stop()
+        super().destroy_node()
+
 
 def status_summary(is_open: bool, state: str, age_s: float, errors: dict[str, int],
                    diagnosis: str | None) -> tuple[int, str]:
@@ -340,27 +344,13 @@ def _driver_name_from_args(args: list[str]) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # run_node: a SIGTERM that shuts the context down while the executor builds its wait
+    # set is a stop (exit 0), not a traceback; a bad configuration exits 2 with its reason.
     args = list(sys.argv if argv is None else argv)
-    rclpy.init(args=args)
-    node: SerialDriverNode | None = None
-    try:
-        name = _driver_name_from_args(args)
-        if name is None or not settings.valid_node_name(name):
-            name = DEFAULT_NODE_NAME
-        try:
-            node = SerialDriverNode(name)
-        except config.ConfigError as e:
-            print(f"serial_driver: {e}", file=sys.stderr)
-            return 2
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    name = _driver_name_from_args(args)
+    if name is None or not settings.valid_node_name(name):
+        name = DEFAULT_NODE_NAME
+    return run_node(lambda: SerialDriverNode(name), "serial_driver", args)
 
 
 if __name__ == "__main__":
