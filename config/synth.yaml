@@ -69,6 +69,9 @@ body_shapes:
   proportion_std: 0.05           # segment / stature ratios vary by 3-5 %
   speed_min: 1.0                 # each extra body also played at a random speed in
   speed_max: 1.0                 # [min, max], log-uniform (time warp; 1, 1: as recorded)
+  recombine: 0.0                 # share of extra bodies that also carry the upper body
+                                 # (spine, head, arms) of another take of the same part,
+                                 # relative to the pelvis (synth/recombine.py); 0: none
 
 profiles:
   clean: {}                      # no error of any kind

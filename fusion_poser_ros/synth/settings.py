@@ -145,10 +145,16 @@ class BodyShapeSettings:
     # (a time warp: the same motion played faster or slower); 1, 1: as recorded.
     speed_min: float = 1.0
     speed_max: float = 1.0
+    # The share of extra bodies that also carry another take's upper body (spine, head,
+    # arms: synth/recombine.py), drawn per extra body from the same part; 0: none.
+    recombine: float = 0.0
 
     def check(self, where: str) -> None:
         if self.realisations < 0:
             raise config.ConfigError(f"{where}.realisations: must be >= 0")
+        if not 0.0 <= self.recombine <= 1.0:
+            raise config.ConfigError(f"{where}.recombine: expected a share in [0, 1], got "
+                                     f"{self.recombine}")
         if not 0.5 <= self.speed_min <= self.speed_max <= 2.0:
             raise config.ConfigError(f"{where}.speed_min, speed_max: expected 0.5 <= "
                                      f"speed_min <= speed_max <= 2, got {self.speed_min}, "

@@ -39,7 +39,7 @@ from ..mocap.sources import MocapRef, discover, load_take
 from ..posture import posture_height, standing_height
 from ..progress import progress
 from ..split import SPLIT_FILE, read_split
-from . import body_shape, noise, sensors
+from . import body_shape, noise, recombine, sensors
 from .settings import load_settings
 
 # 2: shards carry the take's bones (``bone_offsets``), the body-input network's input.
@@ -56,7 +56,10 @@ def fingerprint(settings_dict: dict, noise_profile: str, seed: int, joint_map: s
     blob = json.dumps({"v": SHARD_VERSION, "settings": settings_dict, "noise": noise_profile,
                        "seed": seed, "joint_map": joint_map}, sort_keys=True, default=str)
     if realisation > 0:     # how many there are does not change body r's shard
-        shapes = {k: v for k, v in (shapes or {}).items() if k != "realisations"}
+        # Nor the share of mixes: whether body r carries another take's upper body, and
+        # whose, is in its metadata (``upper_body_partner``) and checked there.
+        shapes = {k: v for k, v in (shapes or {}).items()
+                  if k not in ("realisations", "recombine")}
         if shapes.get("speed_min", 1.0) == shapes.get("speed_max", 1.0) == 1.0:
             # No time warp: the shards made before it existed are still these.
             shapes.pop("speed_min", None)
@@ -75,17 +78,28 @@ def shard_path(out: Path, part: str, take_id: str, realisation: int = 0) -> Path
 
 
 def make_shard(ref: MocapRef, config_path: Path | None, noise_profile: str, seed: int,
-               joint_map_path: Path | None, realisation: int = 0
-               ) -> tuple[dict[str, np.ndarray], dict]:
+               joint_map_path: Path | None, realisation: int = 0,
+               partner: MocapRef | None = None) -> tuple[dict[str, np.ndarray], dict]:
     """Load, check, synthesise and window one take; returns (arrays, metadata).
-    ``realisation`` > 0: the take on a random body (``body_shape``), its own error draw."""
+    ``realisation`` > 0: the take on a random body (``body_shape``), its own error draw;
+    with ``partner``, its upper body from that take first (``recombine``)."""
     settings = load_settings(config_path)
     jmap = JointMap.from_yaml(joint_map_path) if joint_map_path else None
     take = load_take(ref, jmap)
     report = sanity.check(take)
     stream_id, ratio, shape, speed = take.take_id, 1.0, None, 1.0
+    mixed = None
     if realisation > 0:
         stream_id = f"{take.take_id}#shape{realisation}"
+        if partner is not None:
+            upper = load_take(partner, jmap)
+            spare = max(0.0, upper.duration - take.duration)
+            start = float(noise.rng_for(seed, stream_id + "#mixstart").uniform(0.0, spare))
+            try:
+                take = recombine.upper_body_from(take, upper, start)
+                mixed = partner.take_id
+            except ValueError as e:     # too short a partner: the body alone, said so
+                print(f"{ref.take_id} body {realisation}: not mixed ({e})", flush=True)
         bs = settings.body_shapes
         shape = body_shape.sample_factors(noise.rng_for(seed, stream_id + "#body"),
                                           bs.size_std, bs.proportion_std)
@@ -104,6 +118,9 @@ def make_shard(ref: MocapRef, config_path: Path | None, noise_profile: str, seed
         "path": ref.path, "source_fps": take.fps, "source_frames": take.num_frames,
         "retarget_error_mm": report.retarget_error_mm, "sanity_problems": report.problems,
         "realisation": realisation, "height_ratio": ratio, "body_shape": shape, "speed": speed,
+        **({"upper_body_partner": partner.take_id, "upper_body_from": mixed,
+            "upper_body_start_s": take.meta.get("upper_body_start_s")}
+           if partner is not None else {}),
         **stream_meta,
     }
     return arrays, meta
@@ -191,8 +208,9 @@ def load_shard(path: Path) -> tuple[dict[str, np.ndarray], dict]:
 
 
 def _job(ref: MocapRef, part: str, out: Path, config_path, noise_profile, seed, jmap_path,
-         fp: str, realisation: int = 0) -> dict:
-    arrays, meta = make_shard(ref, config_path, noise_profile, seed, jmap_path, realisation)
+         fp: str, realisation: int = 0, partner: MocapRef | None = None) -> dict:
+    arrays, meta = make_shard(ref, config_path, noise_profile, seed, jmap_path, realisation,
+                              partner)
     meta.update(part=part, fingerprint=fp)
     path = shard_path(out, part, ref.take_id, realisation)
     write_shard(path, arrays, meta)
@@ -236,6 +254,7 @@ def synthesize_shards(paths: Iterable[Path], out: Path, config_path: Path | None
         todo = todo[:limit]
     jobs_todo = [(ref, part, r) for ref, part in todo
                  for r in range(shapes.realisations + 1 if part in shapes.parts else 1)]
+    partners = plan_partners(todo, shapes, seed)
 
     metas: list[dict] = []
     failures: list[dict] = []
@@ -248,7 +267,9 @@ def synthesize_shards(paths: Iterable[Path], out: Path, config_path: Path | None
         if path.exists():
             try:
                 meta = read_shard_meta(path)
-                if meta.get("fingerprint") == fp_of[r]:
+                planned = partners.get((ref.take_id, r))
+                if meta.get("fingerprint") == fp_of[r] and meta.get("upper_body_partner") == (
+                        planned.take_id if planned is not None else None):
                     metas.append(meta)
                     continue
             except Exception:  # a torn or foreign file is simply redone
@@ -261,7 +282,8 @@ def synthesize_shards(paths: Iterable[Path], out: Path, config_path: Path | None
         # is decompressed once per worker, not once per take.
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             futs = {pool.submit(_job, ref, part, out, config_path, noise, seed, joint_map,
-                                fp_of[r], r): ref for ref, part, r in pending}
+                                fp_of[r], r, partners.get((ref.take_id, r))): ref
+                    for ref, part, r in pending}
             for f in as_completed(futs):
                 if f.exception() is None:
                     metas.append(f.result())
@@ -272,7 +294,7 @@ def synthesize_shards(paths: Iterable[Path], out: Path, config_path: Path | None
         for ref, part, r in pending:
             try:
                 metas.append(_job(ref, part, out, config_path, noise, seed, joint_map,
-                                  fp_of[r], r))
+                                  fp_of[r], r, partners.get((ref.take_id, r))))
             except Exception as e:  # one bad take is reported and skipped, never silently
                 _fail(ref, e, failures)
             bar.update()
@@ -281,6 +303,33 @@ def synthesize_shards(paths: Iterable[Path], out: Path, config_path: Path | None
     manifest = build_manifest(metas, failures, fp, noise, seed, settings, time.monotonic() - t0)
     write_atomic(out / "manifest.json", json.dumps(manifest, indent=1))
     return manifest
+
+
+def plan_partners(todo: list[tuple[MocapRef, str]], shapes, seed: int
+                  ) -> dict[tuple[str, int], MocapRef]:
+    """(take id, extra body) -> the take whose upper body it carries (``recombine``): a
+    share ``shapes.recombine`` of the extra bodies, each drawn from its own stream, from
+    another take of the same part: a source first (every one alike, so that CMU and HDM05
+    motions are not drowned by Bandai's), then a take of it."""
+    if shapes.recombine <= 0 or shapes.realisations <= 0:
+        return {}
+    by_part: dict[str, dict[str, list[MocapRef]]] = {}
+    for ref, part in todo:
+        by_part.setdefault(part, {}).setdefault(ref.source, []).append(ref)
+    plan = {}
+    for ref, part in todo:
+        if part not in shapes.parts:
+            continue
+        sources = by_part[part]
+        for r in range(1, shapes.realisations + 1):
+            rng = noise.rng_for(seed, f"{ref.take_id}#shape{r}#mix")
+            if rng.random() >= shapes.recombine:
+                continue
+            pool = [p for p in sources[sorted(sources)[rng.integers(len(sources))]]
+                    if p.take_id != ref.take_id]
+            if pool:
+                plan[(ref.take_id, r)] = pool[rng.integers(len(pool))]
+    return plan
 
 
 def _fail(ref: MocapRef, exc: BaseException | None, failures: list) -> None:
@@ -300,6 +349,8 @@ def build_manifest(metas: list[dict], failures: list[dict], fp: str, noise_profi
     # scales it by its rest-height ratio, and its heights count only through that ratio.
     heights: dict[str, list[float]] = {}
     for m in metas:
+        if m.get("upper_body_from"):   # another take's posture: not this person's heights
+            continue
         ratio = float(m.get("height_ratio", 1.0))
         heights.setdefault(person_key(m["source"], m["subject"]), []).extend(
             np.asarray(m["posture_heights"]) / ratio)
