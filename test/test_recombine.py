@@ -158,6 +158,7 @@ def test_mixed_extra_bodies_in_shards(data, tmp_path):
     mtime = f.stat().st_mtime_ns
     synthesize_shards([tmp_path / "bandai1"], out, cfg, jobs=1)
     assert f.stat().st_mtime_ns == mtime
+    assert read_shard_meta(f)["upper_body_version"] == M.VERSION
     synthesize_shards([tmp_path / "bandai1"], out, jobs=1, body_shapes=1)
     assert "upper_body_partner" not in read_shard_meta(f)
 

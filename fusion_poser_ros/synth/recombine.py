@@ -30,6 +30,9 @@ def _subtree(root: str) -> tuple[int, ...]:
     return tuple(out)       # parents before their children
 
 
+# Bumped when ``upper_body_from`` changes what it makes (the mixed shards are redone).
+VERSION = 1
+
 # The spine and everything it carries: head, shoulders, arms, hands.
 UPPER_JOINTS = _subtree("Spine")
 # A mix shorter than this (and than the lower take) is not made: a shard needs the 1 s

@@ -119,6 +119,7 @@ def make_shard(ref: MocapRef, config_path: Path | None, noise_profile: str, seed
         "retarget_error_mm": report.retarget_error_mm, "sanity_problems": report.problems,
         "realisation": realisation, "height_ratio": ratio, "body_shape": shape, "speed": speed,
         **({"upper_body_partner": partner.take_id, "upper_body_from": mixed,
+            "upper_body_version": recombine.VERSION,
             "upper_body_start_s": take.meta.get("upper_body_start_s")}
            if partner is not None else {}),
         **stream_meta,
@@ -268,8 +269,10 @@ def synthesize_shards(paths: Iterable[Path], out: Path, config_path: Path | None
             try:
                 meta = read_shard_meta(path)
                 planned = partners.get((ref.take_id, r))
-                if meta.get("fingerprint") == fp_of[r] and meta.get("upper_body_partner") == (
-                        planned.take_id if planned is not None else None):
+                mix = ((planned.take_id, recombine.VERSION) if planned is not None
+                       else (None, None))
+                if meta.get("fingerprint") == fp_of[r] and (
+                        meta.get("upper_body_partner"), meta.get("upper_body_version")) == mix:
                     metas.append(meta)
                     continue
             except Exception:  # a torn or foreign file is simply redone
