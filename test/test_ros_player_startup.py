@@ -14,6 +14,8 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 TAKE = "cmu/amc/13_30"          # the demo take, in the 23 MB cmu.tar.xz
 
@@ -132,3 +134,29 @@ def test_unreadable_take_exits_2_naming_it(ros_env, tmp_path):
     rc = player.finish(timeout=90)
     assert rc == 2, player.text()
     assert str(missing) in player.text() and "Traceback" not in player.text()
+
+
+def test_a_ctrl_c_inside_an_extension_import_is_a_stop_other_import_errors_are_not(monkeypatch):
+    """rclpy's C extension turns a SIGINT during its initialisation into ImportError
+    ('initialization failed') raised from the KeyboardInterrupt: that is a stop (status 0);
+    an ImportError of its own (a missing package) still says so."""
+    from types import SimpleNamespace
+
+    from fusion_poser_ros.ros import entry
+
+    def interrupted_import(name):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as e:
+            raise ImportError("initialization failed") from e
+
+    monkeypatch.setattr(entry, "importlib", SimpleNamespace(import_module=interrupted_import))
+    assert entry.mocap_player() == 0
+
+    def missing(name):
+        raise ImportError("No module named 'rclpy'")
+
+    monkeypatch.setattr(entry, "importlib", SimpleNamespace(import_module=missing))
+    with pytest.raises(ImportError, match="rclpy"):
+        entry.mocap_player()
+    assert not entry.interrupted(ImportError("x")) and entry.interrupted(KeyboardInterrupt())

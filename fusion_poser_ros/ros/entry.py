@@ -23,6 +23,16 @@ def module_of(executable: str) -> str:
     return f"fusion_poser_ros.ros.{EXECUTABLES[executable][0]}"
 
 
+def interrupted(exc: BaseException | None) -> bool:
+    """Whether ``exc`` is, or was raised by, a Ctrl-C: one that lands inside a C
+    extension's initialisation (rclpy's) surfaces as an ImportError caused by it."""
+    while exc is not None:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def _run(executable: str) -> int:
     try:
         main = getattr(importlib.import_module(module_of(executable)),
@@ -30,6 +40,10 @@ def _run(executable: str) -> int:
         return int(main() or 0)
     except KeyboardInterrupt:
         return 0
+    except ImportError as e:
+        if interrupted(e):
+            return 0
+        raise
 
 
 def mocap_player() -> int:
