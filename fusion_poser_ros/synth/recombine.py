@@ -19,6 +19,7 @@ import numpy as np
 from .. import rotations as R
 from .. import skeleton
 from ..take import Take
+from . import sensors
 
 
 def _subtree(root: str) -> tuple[int, ...]:
@@ -43,18 +44,14 @@ MIN_SECONDS = 1.5
 def resample(take: Take, fps: float, frames: int, start_s: float
              ) -> tuple[np.ndarray, np.ndarray]:
     """(frames, 21, 3) positions and (frames, 21, 4) orientations of ``take`` at ``fps``
-    from ``start_s`` on: linear in position, slerp in orientation."""
-    x = start_s * take.fps + np.arange(frames) * (take.fps / fps)
-    if frames < 1 or x[-1] > take.num_frames - 1 + 1e-6:
+    from ``start_s`` on: linear in position, slerp in orientation (``sensors``' own)."""
+    t = start_s + np.arange(frames) / fps
+    if frames < 1 or t[-1] * take.fps > take.num_frames - 1 + 1e-6:
         raise ValueError(f"{take.take_id}: {frames} frames at {fps} Hz from {start_s:.3f} s "
                          f"run past its {take.duration:.3f} s")
-    i0 = np.clip(np.floor(x).astype(int), 0, take.num_frames - 1)
-    i1 = np.minimum(i0 + 1, take.num_frames - 1)
-    w = np.clip(x - i0, 0.0, 1.0)
-    pos = take.positions[i0] * (1.0 - w)[:, None, None] + take.positions[i1] * w[:, None, None]
-    rot = R.slerp(take.rotations[i0], take.rotations[i1],
-                  np.broadcast_to(w[:, None], (frames, skeleton.NUM_JOINTS)))
-    return pos, rot
+    t_src = np.arange(take.num_frames) / take.fps
+    return (sensors.linear_at(t_src, take.positions, t),
+            sensors.slerp_at(t_src, take.rotations, t))
 
 
 def _mean_bone_lengths(positions: np.ndarray) -> np.ndarray:
