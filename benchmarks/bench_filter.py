@@ -1,7 +1,7 @@
 """Smoothing against accuracy and lag: the output filter and skeleton modes side by side.
 
     .venv/bin/python benchmarks/bench_filter.py [--model M] [--split val] [--limit 24]
-        [--settings off 1.0/0.5 ...] [--modes network fit]
+        [--settings off 1.0/0.5 ...] [--modes network fit fit:arms,legs,spine,pelvis]
 
 Runs each selected take (realistic noise) once through ``runtime.Estimator`` with the
 filter off and ``skeleton.positions: network``, keeping the network's raw body-frame
@@ -9,7 +9,8 @@ orientations and positions per model frame; then replays those outputs frame by 
 through ``output_filter.PoseFilter`` and ``rigid_body.rigid_pose`` (the estimator's own
 code, so each setting is exactly what the estimator would publish) for every setting
 ``MIN_CUTOFF_HZ/BETA[/D_CUTOFF_HZ[/ORDER]]`` (or ``off``; d_cutoff 1 Hz unless given) and
-skeleton mode (``.../ORDER`` as a fourth value: stages in a row, 1 unless given), and
+skeleton mode (``.../ORDER`` as a fourth value: stages in a row, 1 unless given; a mode
+``MODE:GROUP,...`` turns those ``rigid_body.FIT_GROUPS``, else the default limbs), and
 prints per setting:
 - MPJPE (mm, 15 joints, body frame) and joint angle error (deg), unweighted mean over
   sources (and per source with --per-source);
@@ -36,7 +37,7 @@ from fusion_poser_ros.runtime import replay
 from fusion_poser_ros.runtime.estimator import Estimator
 from fusion_poser_ros.runtime.model_session import with_model_window
 from fusion_poser_ros.runtime.output_filter import OutputFilterSettings, PoseFilter
-from fusion_poser_ros.runtime.rigid_body import rigid_pose
+from fusion_poser_ros.runtime.rigid_body import FIT_JOINTS, fit_joints, rigid_pose
 from fusion_poser_ros.runtime.settings import load_estimator_settings
 from fusion_poser_ros.synth import noise
 from fusion_poser_ros.synth.sensors import synthesize
@@ -66,13 +67,23 @@ def raw_outputs(refs, model, quiet):
     return out
 
 
+def parse_mode(text: str) -> tuple[str, tuple[int, ...]]:
+    """``MODE`` or ``MODE:GROUP,...`` -> (mode, joints the fit turns)."""
+    mode, _, groups = text.partition(":")
+    try:
+        return mode, fit_joints(groups.split(",")) if groups else FIT_JOINTS
+    except ValueError as e:
+        raise SystemExit(f"--modes {text!r}: {e}") from None
+
+
 def apply(setting: OutputFilterSettings, mode: str, take) -> tuple[np.ndarray, np.ndarray]:
     _, frames, q, p, _, _, bones, dt = take
+    mode, joints = parse_mode(mode)
     f = PoseFilter(setting, dt)
     qs, ps = np.empty_like(q), np.empty_like(p)
     for i, fr in enumerate(frames):
         a, b = f.step(int(fr), q[i], p[i])
-        qs[i], ps[i] = rigid_pose(mode, a, b, bones)
+        qs[i], ps[i] = rigid_pose(mode, a, b, bones, joints=joints)
     return qs, ps
 
 
@@ -153,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     frames = sum(len(t[1]) for t in takes)
     print(f"{len(takes)} takes of split {args.split}, {frames} frames, realistic noise; "
           f"mean over sources {sorted({t[0] for t in takes})}, unweighted")
-    head = (f"{'mode':8s} {'filter':>10s} {'MPJPE mm':>9s} {'angle deg':>9s} "
+    head = (f"{'mode':28s} {'filter':>10s} {'MPJPE mm':>9s} {'angle deg':>9s} "
             f"{'jitter':>8s} {'(truth)':>8s} {'lag ms':>7s} {'added ms':>8s}")
     print(head)
     for mode in args.modes:
@@ -162,12 +173,12 @@ def main(argv: list[str] | None = None) -> int:
             r = evaluate(takes, parse_setting(text), mode)
             m = r["mean"]
             base_lag = m["lag_ms"] if base_lag is None else base_lag
-            print(f"{mode:8s} {text:>10s} {m['mpjpe']:9.1f} {m['angle']:9.1f} "
+            print(f"{mode:28s} {text:>10s} {m['mpjpe']:9.1f} {m['angle']:9.1f} "
                   f"{m['jitter']:8.0f} {m['jitter_truth']:8.0f} {m['lag_ms']:7.1f} "
                   f"{m['lag_ms'] - base_lag:8.1f}")
             if args.per_source:
                 for src, s in sorted(r["sources"].items()):
-                    print(f"{'':8s} {src:>10s} {s['mpjpe']:9.1f} {s['angle']:9.1f} "
+                    print(f"{'':28s} {src:>10s} {s['mpjpe']:9.1f} {s['angle']:9.1f} "
                           f"{s['jitter']:8.0f} {s['jitter_truth']:8.0f} {s['lag_ms']:7.1f}")
     print(f"({time.perf_counter() - t0:.0f} s; the first setting of each mode is the "
           f"reference of 'added')")

@@ -135,27 +135,56 @@ def _reference_fit(q, p1, bones, joints):
     return rot.canonical(q), skeleton.positions_from_global(q, bones, p1[0])
 
 
-@pytest.mark.parametrize("every", [False, True])
-def test_fit_in_stages_is_the_joint_by_joint_fit_and_fk_of_its_orientations(every):
+@pytest.mark.parametrize("groups", [None, ("arms", "legs"), ("arms", "legs", "spine"),
+                                    ("spine", "legs")])
+def test_fit_in_stages_is_the_joint_by_joint_fit_and_fk_of_its_orientations(groups):
     """The batched stages give what turning one joint at a time does; the positions are FK
-    of the returned orientations; a batch is its frames one by one."""
+    of the returned orientations; a batch is its frames one by one. None: every bone."""
     rng = np.random.default_rng(8)
     bones = random_offsets(rng)
     q = random_quats(rng, (5, J))
     p1 = rb.fk_positions(random_quats(rng, (5, J)), bones * 1.2, rng.normal(size=(5, 3)))
     p1[1] += rng.normal(scale=0.2, size=(J, 3))
     p1[2, skeleton.JOINT_INDEX["LeftLeg"]] = p1[2, skeleton.JOINT_INDEX["LeftUpLeg"]]
-    joints = range(J) if every else rb.FIT_JOINTS
-    q_out, p_out = rb.fit_to_positions(q, p1, bones, every_bone=every)
+    every = groups is None
+    joints = range(J) if every else rb.fit_joints(groups)
+    kw = {} if every else {"joints": rb.fit_joints(groups)}
+    q_out, p_out = rb.fit_to_positions(q, p1, bones, every_bone=every, **kw)
     assert q_out.shape == q.shape and p_out.shape == p1.shape
     np.testing.assert_allclose(p_out, rb.fk_positions(q_out, bones, p1[:, 0]), atol=1e-12)
     for f in range(5):
         want_q, want_p = _reference_fit(q[f], p1[f], bones, joints)
         np.testing.assert_allclose(q_out[f], want_q, atol=1e-12)
         np.testing.assert_allclose(p_out[f], want_p, atol=1e-12)
-        one_q, one_p = rb.fit_to_positions(q[f], p1[f], bones, every_bone=every)
+        one_q, one_p = rb.fit_to_positions(q[f], p1[f], bones, every_bone=every, **kw)
         np.testing.assert_allclose(one_q, q_out[f], atol=1e-12)
         np.testing.assert_allclose(one_p, p_out[f], atol=1e-12)
+
+
+def test_default_fit_groups_are_the_limbs():
+    assert rb.fit_joints(["arms", "legs"]) == tuple(sorted(rb.FIT_JOINTS))
+    assert load_estimator_settings().skeleton.fit == ["arms", "legs"]
+    with pytest.raises(ValueError, match="torso"):
+        rb.fit_joints(["arms", "torso"])
+
+
+def test_spine_fit_holds_a_many_segment_spine(data):
+    """A real HDM05 take (its spine has two segments where ours has one joint): the truth's
+    own rotations through fixed bones (its median bone vectors) miss its upper body, as
+    P2 through the user's bones would; turning the spine towards the true joints brings
+    every upper-body joint nearer. The truth stands in for a perfect P1 and P2."""
+    take = sources.load_take(next(r for r in sources.discover(data / "hdm05.zip")
+                                  if r.take_id == "hdm05/HDM_dg_squat1Reps_027_120"))
+    p, q = take.positions[::10], take.rotations[::10]
+    bones = np.vstack([take.offsets[:1], np.median(bone_vectors(q, p), axis=0)])
+    limbs = np.linalg.norm(rb.fit_to_positions(q, p, bones)[1] - p, axis=-1)
+    spine = np.linalg.norm(rb.fit_to_positions(
+        q, p, bones, joints=rb.fit_joints(["arms", "legs", "spine"]))[1] - p, axis=-1)
+    upper = [skeleton.JOINT_INDEX[j] for j in ("Neck", "Head", "LeftArm", "RightHand")]
+    assert limbs[:, upper].mean() > 0.01                  # metres: the rigid body misses
+    assert spine[:, upper].mean() < 0.5 * limbs[:, upper].mean()
+    legs = [skeleton.JOINT_INDEX[j] for j in ("LeftFoot", "RightFoot")]
+    np.testing.assert_allclose(spine[:, legs], limbs[:, legs], atol=1e-12)
 
 
 def test_unknown_mode_is_refused_naming_the_key(tmp_path):
@@ -265,4 +294,12 @@ def test_unknown_measured_site_is_refused(tmp_path):
     bad.write_text(f"extends: {load_estimator_settings().source}\n"
                    "skeleton: {measured: [left_leg, left_knee]}\n", encoding="utf-8")
     with pytest.raises(ConfigError, match=r"skeleton\.measured.*left_knee"):
+        load_estimator_settings(bad)
+
+
+def test_unknown_fit_group_is_refused(tmp_path):
+    bad = tmp_path / "estimator.yaml"
+    bad.write_text(f"extends: {load_estimator_settings().source}\n"
+                   "skeleton: {fit: [arms, torso]}\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"skeleton\.fit.*torso"):
         load_estimator_settings(bad)

@@ -82,7 +82,7 @@ from .model_session import (  # noqa: F401 - re-exported: the estimator's model 
 )
 from .output_filter import PoseFilter
 from .resample import SampleStream, interpolate
-from .rigid_body import rigid_pose
+from .rigid_body import fit_joints, rigid_pose
 from .root_filter import RootFilter
 from .settings import EstimatorSettings, load_estimator_settings
 
@@ -190,6 +190,7 @@ class Estimator:
             [[bf.INPUT_NAMES.index(f"{m}.q{c}") for c in "wxyz"] for m in s.skeleton.measured],
             dtype=np.int64).reshape(-1, 4)
         self._kept = frozenset(self._measured_bones)
+        self._fit_joints = fit_joints(s.skeleton.fit)
         self._jump_size = 0.0
         self._timeline_note = ""
         self._state = State.WAITING
@@ -732,7 +733,7 @@ class Estimator:
             q_body = q_body.copy()
             q_body[self._measured_bones] = rot.canonical(f[self._measured_columns])
         q_body, pos = rigid_pose(self.settings.skeleton.positions, q_body, pos, self.bones,
-                                 self._kept)
+                                 self._kept, self._fit_joints)
         # Eq. 10 with the published skeleton's head, so that the body's head is where the
         # head tracker is (a VR user's view, a teleop head target). With P1's head instead
         # the root (hips) was 0.5 cm better on validation but the head 10 cm off the tracker.

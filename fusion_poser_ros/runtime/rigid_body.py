@@ -8,12 +8,12 @@ the user's fixed bones, so every published form is the same skeleton:
 
 - ``network``: P1's positions and P2's orientations as predicted (not rigid; for comparison).
 - ``fk``: P2's orientations through the bones, the hips where P1 puts them.
-- ``fit``: each long limb bone of P2's pose (upper arms, forearms, thighs, shanks) turned
-  by the smallest rotation that points it from its (already fitted) start joint at P1's
-  position of its end joint, parents first, then FK. P1 decides where elbows, wrists, knees
-  and ankles are, P2 the twist about each bone, the torso, shoulders, head, hands and feet
-  (short bones, whose direction from two predicted points is mostly noise), the bones
-  their lengths.
+- ``fit``: each bone of the chosen groups (``FIT_GROUPS``: the long limb bones, and
+  optionally the spine and the pelvis) of P2's pose turned by the smallest rotation that
+  points it from its (already fitted) start joint at P1's position of its end joint,
+  parents first, then FK. P1 decides where those bones' end joints are, P2 the twist
+  about each bone and the other bones (shoulders, head, hands and feet: short bones,
+  whose direction from two predicted points is mostly noise), the bones their lengths.
 - ``directions``: as ``fit``, but each of those bones takes the direction of P1's own bone
   (P1's end joint minus P1's start joint) instead of the direction from its fitted start
   joint. P1 places joints for the average body of the user's height; with the user's own
@@ -39,11 +39,26 @@ _MAIN_CHILD = np.array([skeleton.JOINT_INDEX.get(skeleton.MAIN_CHILD.get(j, ""),
                         for j in skeleton.JOINTS], dtype=np.int64)
 
 
-# The bones ``fit`` points at P1. Turning every bone instead (``every_bone``; 30 validation
-# takes) gave 1.5 mm less MPJPE but 0.9 deg more joint angle error, from the short bones.
-FIT_JOINTS = tuple(skeleton.JOINT_INDEX[j] for j in (
-    "LeftArm", "LeftForeArm", "RightArm", "RightForeArm",
-    "LeftUpLeg", "LeftLeg", "RightUpLeg", "RightLeg"))
+# The bones ``fit`` may point at P1, by group (``skeleton.fit`` in the estimator config).
+# Turning every bone instead (``every_bone``; 30 validation takes) gave 1.5 mm less MPJPE
+# but 0.9 deg more joint angle error, from the short bones (shoulders, hands, feet).
+# ``spine``: where a source's spine has more segments than ours (HDM05, CMU), the truth's
+# own rotations through fixed bones miss its upper body by 10-30 mm; P1 knows where it is.
+FIT_GROUPS: dict[str, tuple[int, ...]] = {
+    g: tuple(skeleton.JOINT_INDEX[j] for j in names) for g, names in (
+        ("arms", ("LeftArm", "LeftForeArm", "RightArm", "RightForeArm")),
+        ("legs", ("LeftUpLeg", "LeftLeg", "RightUpLeg", "RightLeg")),
+        ("spine", ("Spine", "Spine1", "Neck")),
+        ("pelvis", ("Hips",)))}
+FIT_JOINTS = FIT_GROUPS["arms"] + FIT_GROUPS["legs"]
+
+
+def fit_joints(groups) -> tuple[int, ...]:
+    """The joints of ``groups`` (names of FIT_GROUPS), in skeleton order."""
+    unknown = sorted(set(groups) - set(FIT_GROUPS))
+    if unknown:
+        raise ValueError(f"unknown fit group(s) {unknown} (expected {sorted(FIT_GROUPS)})")
+    return tuple(sorted({j for g in groups for j in FIT_GROUPS[g]}))
 
 
 # FK with global orientations needs no chain product: each joint's offset from its parent,
@@ -133,19 +148,20 @@ def fk_positions(orientations: np.ndarray, bones: np.ndarray, hips: np.ndarray) 
 
 
 @functools.cache
-def _fit_stages(kept: frozenset[int]) -> list:
-    """The stages of ``FIT_JOINTS`` without the joints in ``kept`` (their orientations are
+def _fit_stages(joints: tuple[int, ...], kept: frozenset[int]) -> list:
+    """The stages of ``joints`` without the joints in ``kept`` (their orientations are
     measured), once per set."""
-    return _stages([j for j in FIT_JOINTS if j not in kept])
+    return _stages([j for j in joints if j not in kept])
 
 
 def fit_to_positions(orientations: np.ndarray, positions: np.ndarray, bones: np.ndarray,
                      every_bone: bool = False, kept: frozenset[int] = frozenset(),
-                     p1_directions: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                     p1_directions: bool = False, joints: tuple[int, ...] = FIT_JOINTS
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """(orientations, positions) of the rigid skeleton nearest P1 in bone direction.
 
     orientations: (..., 21, 4) P2's global orientations; positions: (..., 21, 3) P1's.
-    Parents first, each joint of ``FIT_JOINTS`` (every joint with a main child if
+    Parents first, each joint of ``joints`` (every joint with a main child if
     ``every_bone``) is turned by the smallest rotation that
     takes its bone (``bones`` of the main child, rotated by the joint's orientation) onto
     the direction from the joint's fitted position to P1's main child; children are placed
@@ -160,7 +176,7 @@ def fit_to_positions(orientations: np.ndarray, positions: np.ndarray, bones: np.
     hips = p1[..., :1, :]
     d = rot.rotate(q[..., _PARENT, :], bones[1:])    # offsets, as in fk_positions
     out = hips + _sum_offsets(d)
-    stages = _ALL_STAGES if every_bone else _fit_stages(frozenset(kept))
+    stages = _ALL_STAGES if every_bone else _fit_stages(tuple(joints), frozenset(kept))
     for turned, main, main_row, kids, kid_row, parents in stages:
         # d[main_row] is the turned joint's bone as P2 (and earlier stages) have it.
         start = p1 if p1_directions else out
@@ -172,15 +188,16 @@ def fit_to_positions(orientations: np.ndarray, positions: np.ndarray, bones: np.
 
 
 def rigid_pose(mode: str, orientations: np.ndarray, positions: np.ndarray,
-               bones: np.ndarray | None, kept: frozenset[int] = frozenset()
-               ) -> tuple[np.ndarray, np.ndarray]:
+               bones: np.ndarray | None, kept: frozenset[int] = frozenset(),
+               joints: tuple[int, ...] = FIT_JOINTS) -> tuple[np.ndarray, np.ndarray]:
     """(orientations, positions) for ``mode`` (SKELETON_MODES); ``network`` or no bones
-    returns the inputs unchanged. ``kept``: joints ``fit`` does not turn."""
+    returns the inputs unchanged. ``joints``: those ``fit`` and ``directions`` may turn
+    (``fit_joints``), ``kept``: of those, the ones they do not."""
     if mode == "network" or bones is None:
         return orientations, positions
     if mode == "fk":
         return orientations, fk_positions(orientations, bones, positions[..., 0, :])
     if mode in ("fit", "directions"):
         return fit_to_positions(orientations, positions, bones, kept=kept,
-                                p1_directions=mode == "directions")
+                                p1_directions=mode == "directions", joints=joints)
     raise ValueError(f"unknown skeleton mode {mode!r} (expected one of {SKELETON_MODES})")

@@ -117,6 +117,9 @@ class SkeletonSettings:
     # then not turned towards P1): [] none, e.g. [left_leg, right_leg]. docs/results.md
     # measures it.
     measured: list[str] = field(default_factory=list)
+    # The bone groups ``fit`` and ``directions`` turn towards P1 (rigid_body.FIT_GROUPS):
+    # arms, legs, spine.
+    fit: list[str] = field(default_factory=lambda: ["arms", "legs"])
 
 
 @dataclass
@@ -223,7 +226,7 @@ class EstimatorSettings:
             raise err(f"{where}.inputs.unit_tolerance: must be in (0, 1)")
         if not 0 <= self.smoothing_alpha <= 1:
             raise err(f"{where}.smoothing_alpha: must be in [0, 1]")
-        from .rigid_body import SKELETON_MODES
+        from .rigid_body import FIT_GROUPS, SKELETON_MODES
 
         if self.skeleton.positions not in SKELETON_MODES:
             raise err(f"{where}.skeleton.positions: expected one of {SKELETON_MODES}, "
@@ -232,6 +235,11 @@ class EstimatorSettings:
         if unknown or len(set(self.skeleton.measured)) != len(self.skeleton.measured):
             raise err(f"{where}.skeleton.measured: distinct sites of "
                       f"{', '.join(skeleton.SENSOR_SITES)}, got {self.skeleton.measured}")
+        groups = self.skeleton.fit
+        if not isinstance(groups, list) or len(set(groups)) != len(groups) \
+                or not set(groups) <= set(FIT_GROUPS):
+            raise err(f"{where}.skeleton.fit: distinct groups of {', '.join(FIT_GROUPS)}, "
+                      f"got {groups!r}")
         if self.skeleton.bones not in BONE_SOURCES:
             raise err(f"{where}.skeleton.bones: expected one of {BONE_SOURCES}, "
                       f"got {self.skeleton.bones!r}")
