@@ -56,13 +56,20 @@ smoothing_alpha: 0.3
 
 # One rigid skeleton per user (runtime/rigid_body.py): every published form (BodyPose,
 # TF, JointState through robot_description, markers) is FK of the orientations through
-# these bones. positions: fit (P2's rotations, arm and leg bones turned to point at P1's
-# elbows, wrists, knees and ankles), directions (the same bones along P1's own bone
-# directions: less angle error and, with a bones_file, less error growth for other
-# proportions, but more MPJPE on new people), fk (P2's rotations alone) or network (P1/P2
-# as predicted, not rigid). docs/results.md compares them.
+# these bones. positions: fit (P2's rotations, the bones of the `fit` groups turned to
+# point at P1's joints), directions (the same bones along P1's own bone directions: less
+# angle error and, with a bones_file, less error growth for other proportions, but more
+# MPJPE on new people), fk (P2's rotations alone) or network (P1/P2 as predicted, not
+# rigid). docs/results.md compares them.
 skeleton:
   positions: fit
+  # arms, legs: upper arms, forearms, thighs, shanks at P1's elbows, wrists, knees,
+  # ankles; spine: lower back, chest and neck at P1's chest, neck and head; pelvis: the
+  # hips' bone at P1's lower back. A spine of more segments than ours (HDM05's, CMU's, a
+  # person's) bends where P2's rotations through fixed bones cannot follow: with spine
+  # and pelvis the test split's source mean went 64.8 -> 62.7 mm (HDM05 87.6 -> 81.8, low
+  # poses 116 -> 108), angle 12.2 -> 12.5 deg (docs/results.md, "The spine in the fit").
+  fit: [arms, legs, spine, pelvis]
   bones: network                 # without a bone file: the network's reading of the body
                                  # at calibration | standing_height (default body, scaled)
   bones_file: null               # the user's measured bones, YAML joint -> [x, y, z] m

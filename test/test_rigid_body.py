@@ -161,9 +161,11 @@ def test_fit_in_stages_is_the_joint_by_joint_fit_and_fk_of_its_orientations(grou
         np.testing.assert_allclose(one_p, p_out[f], atol=1e-12)
 
 
-def test_default_fit_groups_are_the_limbs():
+def test_fit_groups():
     assert rb.fit_joints(["arms", "legs"]) == tuple(sorted(rb.FIT_JOINTS))
-    assert load_estimator_settings().skeleton.fit == ["arms", "legs"]
+    every = rb.fit_joints(list(rb.FIT_GROUPS))
+    assert {skeleton.JOINTS[j] for j in every} == {"Hips", "Spine", "Spine1", "Neck"} | {
+        skeleton.JOINTS[j] for j in rb.FIT_JOINTS}
     with pytest.raises(ValueError, match="torso"):
         rb.fit_joints(["arms", "torso"])
 
