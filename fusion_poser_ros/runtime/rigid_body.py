@@ -43,7 +43,8 @@ _MAIN_CHILD = np.array([skeleton.JOINT_INDEX.get(skeleton.MAIN_CHILD.get(j, ""),
 # Turning every bone instead (``every_bone``; 30 validation takes) gave 1.5 mm less MPJPE
 # but 0.9 deg more joint angle error, from the short bones (shoulders, hands, feet).
 # ``spine``: where a source's spine has more segments than ours (HDM05, CMU), the truth's
-# own rotations through fixed bones miss its upper body by 10-30 mm; P1 knows where it is.
+# own rotations through fixed bones miss its upper body by 10-40 mm (tools/rigid_floor.py);
+# P1 knows where the joints are.
 FIT_GROUPS: dict[str, tuple[int, ...]] = {
     g: tuple(skeleton.JOINT_INDEX[j] for j in names) for g, names in (
         ("arms", ("LeftArm", "LeftForeArm", "RightArm", "RightForeArm")),

@@ -118,7 +118,8 @@ class SkeletonSettings:
     # measures it.
     measured: list[str] = field(default_factory=list)
     # The bone groups ``fit`` and ``directions`` turn towards P1 (rigid_body.FIT_GROUPS):
-    # arms, legs, spine.
+    # arms, legs, spine, pelvis. The dataclass keeps the limbs; config/estimator.yaml
+    # turns all four.
     fit: list[str] = field(default_factory=lambda: ["arms", "legs"])
 
 
