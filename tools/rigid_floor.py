@@ -5,8 +5,10 @@ The estimator publishes FK of orientations through fixed 21-joint bones
 P1 = the recorded joint positions, P2 = the recorded joint orientations. What is left
 after the rigid fit is what the skeleton cannot represent: a source whose spine has more
 segments than ours bends between two of our joints, and no fixed bone follows that. Per
-source, MPJPE (mm, the 15 evaluation joints) of each skeleton mode and set of fit groups,
-on the file's own bones (``Take.offsets``) and on each take's median bone vectors.
+source, MPJPE (mm, the 15 evaluation joints) and joint angle error (deg) of each skeleton
+mode and set of fit groups, on the file's own bones (``Take.offsets``) and on each take's
+median bone vectors. The angle is against the recorded orientations, which on such a
+source are not the directions of its bones: pointing the bones at the joints costs it.
 
     .venv/bin/python tools/rigid_floor.py [--parts val] [--every 2] [--step 4]
 """
@@ -54,19 +56,20 @@ def main(argv: list[str] | None = None) -> int:
         row = []
         for bones in (take.offsets, median_bones(take, q, p)):
             for mode, groups in VARIANTS:
-                _, out = rb.rigid_pose(mode, q, p, bones, joints=rb.fit_joints(groups))
-                row.append(M.mpjpe_mm(out, p))
+                q_out, out = rb.rigid_pose(mode, q, p, bones, joints=rb.fit_joints(groups))
+                row.append((M.mpjpe_mm(out, p), M.angle_deg(q_out, q)))
         rows[M.source_group(take.source)].append(row)
     names = [f"{m}:{','.join(g) or '-'}" for m, g in VARIANTS]
     print(f"{len(refs)} takes of {' '.join(args.parts)}, every {args.step}th frame; "
-          "MPJPE mm of the rigid skeleton against the recorded joints, P1 and P2 perfect")
+          "MPJPE mm / angle deg of the rigid skeleton against the recording, P1 and P2 "
+          "perfect")
     print(f"{'source':8s} {'takes':>5s} {'bones':7s} " + " ".join(f"{n:>26s}" for n in names))
     for src in sorted(rows):
         a = np.mean(rows[src], axis=0)
         for k, label in enumerate(("file", "median")):
             vals = a[k * len(VARIANTS):(k + 1) * len(VARIANTS)]
             print(f"{src:8s} {len(rows[src]):5d} {label:7s} "
-                  + " ".join(f"{v:26.1f}" for v in vals))
+                  + " ".join(f"{f'{v[0]:.1f} / {v[1]:.1f}':>26s}" for v in vals))
     return 0
 
 
