@@ -291,17 +291,14 @@ def test_measured_bones_take_their_imus_orientation_and_stay_rigid(data):
                                    est.bones[1:], atol=1e-9)
 
 
-def test_unknown_measured_site_is_refused(tmp_path):
+@pytest.mark.parametrize(("key", "value", "named"), [
+    ("measured", "[left_leg, left_knee]", "left_knee"),   # not a sensor site
+    ("fit", "[arms, torso]", "torso"),                    # not a fit group
+    ("fit", "[arms, arms]", "arms"),                      # twice
+])
+def test_unknown_skeleton_list_entry_is_refused(tmp_path, key, value, named):
     bad = tmp_path / "estimator.yaml"
     bad.write_text(f"extends: {load_estimator_settings().source}\n"
-                   "skeleton: {measured: [left_leg, left_knee]}\n", encoding="utf-8")
-    with pytest.raises(ConfigError, match=r"skeleton\.measured.*left_knee"):
-        load_estimator_settings(bad)
-
-
-def test_unknown_fit_group_is_refused(tmp_path):
-    bad = tmp_path / "estimator.yaml"
-    bad.write_text(f"extends: {load_estimator_settings().source}\n"
-                   "skeleton: {fit: [arms, torso]}\n", encoding="utf-8")
-    with pytest.raises(ConfigError, match=r"skeleton\.fit.*torso"):
+                   f"skeleton: {{{key}: {value}}}\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match=rf"skeleton\.{key}.*{named}"):
         load_estimator_settings(bad)
