@@ -159,6 +159,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
+    for mode in args.modes:                  # a typo is named before minutes of replay
+        parse_mode(mode)
     refs = select_refs(args.split, limit=args.limit)
     takes = raw_outputs(refs, args.model, args.quiet)
     frames = sum(len(t[1]) for t in takes)
