@@ -10,7 +10,8 @@ through ``output_filter.PoseFilter`` and ``rigid_body.rigid_pose`` (the estimato
 code, so each setting is exactly what the estimator would publish) for every setting
 ``MIN_CUTOFF_HZ/BETA[/D_CUTOFF_HZ[/ORDER]]`` (or ``off``; d_cutoff 1 Hz unless given) and
 skeleton mode (``.../ORDER`` as a fourth value: stages in a row, 1 unless given; a mode
-``MODE:GROUP,...`` turns those ``rigid_body.FIT_GROUPS``, else the default limbs), and
+``MODE:GROUP,...`` turns those ``rigid_body.FIT_GROUPS``, else the configured
+``skeleton.fit``), and
 prints per setting:
 - MPJPE (mm, 15 joints, body frame) and joint angle error (deg), unweighted mean over
   sources (and per source with --per-source);
@@ -37,7 +38,7 @@ from fusion_poser_ros.runtime import replay
 from fusion_poser_ros.runtime.estimator import Estimator
 from fusion_poser_ros.runtime.model_session import with_model_window
 from fusion_poser_ros.runtime.output_filter import OutputFilterSettings, PoseFilter
-from fusion_poser_ros.runtime.rigid_body import FIT_JOINTS, fit_joints, rigid_pose
+from fusion_poser_ros.runtime.rigid_body import fit_joints, rigid_pose
 from fusion_poser_ros.runtime.settings import load_estimator_settings
 from fusion_poser_ros.synth import noise
 from fusion_poser_ros.synth.sensors import synthesize
@@ -68,17 +69,20 @@ def raw_outputs(refs, model, quiet):
 
 
 def parse_mode(text: str) -> tuple[str, tuple[int, ...]]:
-    """``MODE`` or ``MODE:GROUP,...`` -> (mode, joints the fit turns)."""
+    """``MODE`` or ``MODE:GROUP,...`` -> (mode, joints the fit turns; without groups the
+    configured ones, as the estimator publishes)."""
     mode, _, groups = text.partition(":")
     try:
-        return mode, fit_joints(groups.split(",")) if groups else FIT_JOINTS
+        return mode, fit_joints(groups.split(",") if groups
+                                else load_estimator_settings().skeleton.fit)
     except ValueError as e:
         raise SystemExit(f"--modes {text!r}: {e}") from None
 
 
-def apply(setting: OutputFilterSettings, mode: str, take) -> tuple[np.ndarray, np.ndarray]:
+def apply(setting: OutputFilterSettings, mode: tuple[str, tuple[int, ...]], take
+          ) -> tuple[np.ndarray, np.ndarray]:
     _, frames, q, p, _, _, bones, dt = take
-    mode, joints = parse_mode(mode)
+    mode, joints = mode
     f = PoseFilter(setting, dt)
     qs, ps = np.empty_like(q), np.empty_like(p)
     for i, fr in enumerate(frames):
@@ -159,8 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    for mode in args.modes:                  # a typo is named before minutes of replay
-        parse_mode(mode)
+    modes = {m: parse_mode(m) for m in args.modes}   # a typo is named before the replay
     refs = select_refs(args.split, limit=args.limit)
     takes = raw_outputs(refs, args.model, args.quiet)
     frames = sum(len(t[1]) for t in takes)
@@ -172,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     for mode in args.modes:
         base_lag = None
         for text in args.settings:
-            r = evaluate(takes, parse_setting(text), mode)
+            r = evaluate(takes, parse_setting(text), modes[mode])
             m = r["mean"]
             base_lag = m["lag_ms"] if base_lag is None else base_lag
             print(f"{mode:28s} {text:>10s} {m['mpjpe']:9.1f} {m['angle']:9.1f} "

@@ -148,7 +148,7 @@ def test_fit_in_stages_is_the_joint_by_joint_fit_and_fk_of_its_orientations(grou
     p1[2, skeleton.JOINT_INDEX["LeftLeg"]] = p1[2, skeleton.JOINT_INDEX["LeftUpLeg"]]
     every = groups is None
     joints = range(J) if every else rb.fit_joints(groups)
-    kw = {} if every else {"joints": rb.fit_joints(groups)}
+    kw = {} if every else {"joints": joints}
     q_out, p_out = rb.fit_to_positions(q, p1, bones, every_bone=every, **kw)
     assert q_out.shape == q.shape and p_out.shape == p1.shape
     np.testing.assert_allclose(p_out, rb.fk_positions(q_out, bones, p1[:, 0]), atol=1e-12)
