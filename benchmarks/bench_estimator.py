@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_estimator.py [--model model.onnx] [--take ID|FILE]
                                                     [--imu-hz 60] [--tracker-hz 72]
+                                                    [--paced [PERIOD]]
 
 Replays one real take as live sensors: six IMUs at --imu-hz and the head tracker at
 --tracker-hz (each synthesized at its own rate with the realistic noise profile and
@@ -14,6 +15,12 @@ node drive it, and prints:
   (resampling, calibration, features, eq. 9-11) per frame;
 - CPU per body: process CPU seconds per second of input, and the bodies one core and this
   machine could track (an estimate: one ONNX thread per body, linear scaling).
+--paced: also replay the take at real time, the samples handed over in bursts every
+PERIOD s (default 0.005, the node's ``input_poll_period_s``) with the thread asleep in
+between, as the node's input thread runs; rounds alternate with the back-to-back ones, and
+each way prints its CPU per frame, ONNX Runtime per run and the CPU of a sample that
+completes no frame. The difference is what running in bursts costs on this machine
+(caches gone cold between them), before any ROS.
 Without --model the configured model is used, or else an untrained network of the
 configured architecture (config/train.yaml, needs torch): weights do not change timing.
 Numbers only; nothing is asserted.
@@ -24,6 +31,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import platform
 import sys
@@ -33,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fusion_poser_ros import skeleton
 from fusion_poser_ros.mocap import sources
 from fusion_poser_ros.paths import data_dir
 from fusion_poser_ros.runtime import samples
@@ -110,17 +119,61 @@ class TimedSession:
         return getattr(self._s, name)
 
 
-def replay_once(settings, model, table):
+def feed(est, table, period: float | None = None) -> tuple[list, float, int]:
+    """Every row of ``table`` into ``est``, popping after each, as ``samples.feed`` does;
+    with ``period``, paced at real time: the rows whose stamp has come are handed over
+    every ``period`` s of wall time, asleep in between. Returns the outputs and the thread
+    CPU seconds and count of the pushes that completed no frame."""
+    sites, kind = skeleton.SENSOR_SITES, table.acceleration
+    stamps, sensors = table.stamp.tolist(), table.sensor.tolist()
+    q, v = table.quaternion, table.vector
+    outputs: list = []
+    sample_cpu, sample_count = 0.0, 0
+    start, w0, j, n = stamps[0], time.perf_counter(), 0, len(stamps)
+    while j < n:
+        due = math.inf
+        if period:
+            due = start + time.perf_counter() - w0
+            if stamps[j] > due:
+                time.sleep(period)
+                continue
+        while j < n and stamps[j] <= due:
+            c0 = time.thread_time()
+            if sensors[j] < samples.TRACKER:
+                est.push_imu(sites[sensors[j]], stamps[j], q[j], v[j], kind)
+            else:
+                est.push_tracker(stamps[j], v[j], q[j])
+            out = est.pop()
+            if not out:
+                sample_cpu += time.thread_time() - c0
+                sample_count += 1
+            outputs.extend(out)
+            j += 1
+    return outputs, sample_cpu, sample_count
+
+
+def replay_once(settings, model, table, period: float | None = None):
     est = Estimator(settings, model=model)
     session = est._model                                  # noqa: SLF001
     sess = TimedSession(session._session)                 # noqa: SLF001
     session._session = sess                               # noqa: SLF001
     c0, w0 = time.process_time(), time.perf_counter()
-    outputs = samples.feed(est, table)
+    outputs, sample_cpu, sample_count = feed(est, table, period)
     cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     proc = [o.processing_ms for o in outputs if o.has_pose]
     states = [int(o.state) for o in outputs]
-    return est, np.array(proc), np.array(sess.times) * 1e3, cpu, wall, states
+    return (est, np.array(proc), np.array(sess.times) * 1e3, cpu, wall, states,
+            sample_cpu / max(sample_count, 1))
+
+
+def summary(runs) -> dict:
+    """CPU per frame and per body, ONNX Runtime per run and a sample's CPU, over runs."""
+    frames = float(np.mean([len(r[1]) for r in runs]))
+    cpu = float(np.mean([r[3] for r in runs]))
+    onnx = np.concatenate([r[2] for r in runs])
+    return {"cpu_ms_per_frame": cpu / frames * 1e3, "frames": frames, "cpu_s": cpu,
+            "onnx_ms_p50": float(np.percentile(onnx, 50)),
+            "sample_us": float(np.mean([r[6] for r in runs])) * 1e6}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -133,6 +186,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=None, help="ONNX intra-op threads")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--paced", type=float, nargs="?", const=0.005, default=None,
+                    metavar="PERIOD", help="also replay paced at real time, inputs every "
+                    "PERIOD s (default 0.005), rounds alternating with the back-to-back ones")
     ap.add_argument("--json", type=Path, help="also write the numbers here")
     args = ap.parse_args(argv)
 
@@ -157,7 +213,14 @@ def main(argv: list[str] | None = None) -> int:
                         settings.inputs.acceleration)
     duration = float(imu.times[-1] - imu.times[0])
 
-    runs = [replay_once(settings, model, table) for _ in range(args.repeat + 1)][1:]
+    if args.paced is not None and not args.paced > 0:
+        ap.error("--paced: the period must be > 0 s")
+    replay_once(settings, model, table)                  # warm-up, not counted
+    runs, paced = [], []
+    for _ in range(args.repeat):
+        runs.append(replay_once(settings, model, table))
+        if args.paced:
+            paced.append(replay_once(settings, model, table, args.paced))
     est = runs[-1][0]
     proc = np.concatenate([r[1] for r in runs])
     onnx_ms = np.concatenate([r[2] for r in runs])
@@ -202,6 +265,16 @@ def main(argv: list[str] | None = None) -> int:
           f"{100 * per_body:.1f} % of one core per body -> about "
           f"{out['bodies_per_core']:.0f} bodies per core, {out['bodies_per_machine']:.0f} on "
           f"this {cores}-core machine (estimate)")
+    if paced:
+        ways = {"back to back": summary(runs), "paced": summary(paced)}
+        out["paced"] = {"period_s": args.paced, **ways}
+        print(f"paced at real time, inputs every {args.paced * 1e3:g} ms ({len(paced)} runs, "
+              "alternating with the back-to-back ones):")
+        for name, w in ways.items():
+            print(f"  {name:12s}: {w['cpu_ms_per_frame']:.2f} ms CPU per frame "
+                  f"({100 * w['cpu_s'] / duration:.1f} % of one core), ONNX Runtime p50 "
+                  f"{w['onnx_ms_p50']:.2f} ms a run, a sample that completes no frame "
+                  f"{w['sample_us']:.0f} us")
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))
     tmp.cleanup()
