@@ -62,7 +62,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import body_model, body_proportions, skeleton
+from .. import body_model, body_proportions, bone_lengths, skeleton
 from .. import bodyframe as bf
 from .. import rotations as rot
 from . import calibration as cal
@@ -109,7 +109,8 @@ class Estimator:
     ``FileNotFoundError`` for a missing model; after construction nothing raises on data.
     bones: the user's (21, 3) bones, overriding ``skeleton.bones_file``; with neither, as
     ``skeleton.bones`` says: measured at calibration, or the default skeleton scaled to the
-    calibrated standing height (the ``bones`` property).
+    calibrated standing height (the ``bones`` property); ``skeleton.bone_lengths`` set
+    onto either.
     """
 
     def __init__(self, settings: EstimatorSettings | str | Path | None = None,
@@ -126,6 +127,14 @@ class Estimator:
         if bones is None and bones_file is not None:
             bones = body_model.load_bone_offsets(bones_file)
         self._given_bones = None if bones is None else body_model.checked_offsets(bones)
+        # skeleton.bone_lengths, set onto whichever bones the user has
+        self._lengths = bone_lengths.checked(settings.skeleton.bone_lengths)
+        self._lengthened: tuple[np.ndarray, np.ndarray] | None = None   # (base, result)
+        if self._lengths and self._given_bones is not None:
+            try:
+                self._given_bones = bone_lengths.with_lengths(self._given_bones, self._lengths)
+            except ValueError as e:
+                raise ValueError(f"bones ({bones_file or 'given'}): {e}") from None
         # A model with a body input reads the given bones' proportions; without them the
         # default skeleton's, as it was trained to (body_proportions).
         if self._given_bones is not None:
@@ -204,11 +213,21 @@ class Estimator:
         """The user's bones (21, 3) every pose is FK through (the published URDF's): the
         given ones; else (``skeleton.bones``) the network's reading of this body at
         calibration, or the default skeleton scaled to the calibrated standing height
-        (that too until calibrated, or for an implausible height)."""
+        (that too until calibrated, or for an implausible height); with
+        ``skeleton.bone_lengths`` set onto them."""
         if self._given_bones is not None:
-            return self._given_bones
-        if self._network_bones is not None:
-            return self._network_bones
+            return self._given_bones            # skeleton.bone_lengths already on them
+        base = self._network_bones if self._network_bones is not None else self._scaled_bones()
+        if not self._lengths:
+            return base
+        if self._lengthened is None or self._lengthened[0] is not base:
+            try:
+                self._lengthened = (base, bone_lengths.with_lengths(base, self._lengths))
+            except ValueError:
+                self._lengthened = (base, base)     # a degenerate reading: as it is
+        return self._lengthened[1]
+
+    def _scaled_bones(self) -> np.ndarray:
         h = self._standing
         if self._scaled is None or self._scaled[0] != h:
             try:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import config, skeleton
+from .. import bone_lengths, config, skeleton
 from .. import rotations as rot
 from .output_filter import OutputFilterSettings
 
@@ -113,6 +113,10 @@ class SkeletonSettings:
     # The user's measured bones: YAML joint -> [x, y, z] (body_model.load_bone_offsets),
     # relative to this file's folder; overrides ``bones``.
     bones_file: str | None = None
+    # Lengths measured on the user with a tape (bone_lengths.NAMES, metres: upper_arm,
+    # forearm, thigh, shank, shoulder_width, hip_width, torso, neck), set onto the bones
+    # the estimator has otherwise (the bone file's, or ``bones``'); {}: none.
+    bone_lengths: dict[str, float] = field(default_factory=dict)
     # Sites whose bone takes the IMU's own calibrated orientation instead of P2's (and is
     # then not turned towards P1): [] none, e.g. [left_leg, right_leg]. docs/results.md
     # measures it.
@@ -241,6 +245,10 @@ class EstimatorSettings:
                 or not set(groups) <= set(FIT_GROUPS):
             raise err(f"{where}.skeleton.fit: distinct groups of {', '.join(FIT_GROUPS)}, "
                       f"got {groups!r}")
+        try:
+            bone_lengths.checked(self.skeleton.bone_lengths, f"{where}.skeleton.bone_lengths")
+        except ValueError as e:
+            raise err(str(e)) from None
         if self.skeleton.bones not in BONE_SOURCES:
             raise err(f"{where}.skeleton.bones: expected one of {BONE_SOURCES}, "
                       f"got {self.skeleton.bones!r}")
