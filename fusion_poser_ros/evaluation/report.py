@@ -38,6 +38,10 @@ from .runner import (  # noqa: F401 - the eval API, re-exported
 )
 from .summary import TakeResult, build_report, build_results, model_summary  # noqa: F401
 
+# --user-bones: the configured bones, each take's own (a bone file), the lengths a tape
+# gives of them (skeleton.bone_lengths)
+USER_BONES = ("config", "take", "tape")
+
 
 @dataclass
 class EvalOptions:
@@ -60,7 +64,7 @@ class EvalOptions:
     estimator_config: Path | None = None
     json_path: Path | None = None         # a copy of metrics.json
     bones: dict[str, float] | None = None  # every take on other bones (body_shape factors)
-    user_bones: str = "config"            # the rigid skeleton's bones: config | take
+    user_bones: str = "config"            # the rigid skeleton's bones: config | take | tape
     blank: tuple[str, ...] = ()           # input groups held neutral (input_blanking)
     quiet: bool = False
 
@@ -130,8 +134,9 @@ def evaluate(options: EvalOptions) -> dict:
     if not refs:
         raise ValueError(f"no takes to evaluate ({'split ' + o.split if o.split else ''}"
                          f"{' in ' + str(o.data) if o.data else ''})")
-    if o.user_bones not in ("config", "take"):
-        raise ValueError(f"user_bones must be 'config' or 'take', got {o.user_bones!r}")
+    if o.user_bones not in USER_BONES:
+        raise ValueError(f"user_bones must be one of {', '.join(USER_BONES)}, got "
+                         f"{o.user_bones!r}")
     if o.standing not in ("session", "take"):
         raise ValueError(f"standing must be 'session' or 'take', got {o.standing!r}")
     if o.standing == "session":
@@ -229,10 +234,11 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    "neutral: head_height, orientations, accelerations, a site (head, "
                    "pelvis, left_wrist, ...) or SITE.orientation / SITE.acceleration: what "
                    "the network gets from each input")
-    p.add_argument("--user-bones", choices=("config", "take"), default="config",
+    p.add_argument("--user-bones", choices=USER_BONES, default="config",
                    help="bones of the rigid skeleton: as the estimator config says "
-                   "(skeleton.bones: measured at calibration), or each take's own (a user "
-                   "with a bone file)")
+                   "(skeleton.bones: measured at calibration), each take's own (a user "
+                   "with a bone file), or the lengths a tape gives of each take's bones "
+                   "set onto the configured ones (skeleton.bone_lengths)")
     return p
 
 
