@@ -242,3 +242,23 @@ def test_blanked_inputs_change_the_figures_and_are_named(first_run, model, data_
         (tmp_path / "b" / "report.md").read_text()
     assert report.main(["--model", str(model), "--data", str(only), "--out",
                         str(tmp_path / "x"), "--blank", "left_hand"]) == 2
+
+
+
+def test_the_users_bones_change_the_figures_and_are_named(model, data_folder, tmp_path):
+    """HDM05's dg, whose skeleton is the farthest from the others': each take's own bones
+    (a bone file) and their tape lengths each give another skeleton than the configured
+    one, and metrics.json says which."""
+    only = tmp_path / "squat"
+    only.mkdir()
+    for name in (SQUAT, "HDM_dg.asf"):
+        shutil.copy(data_folder / name, only / name)
+    mpjpe = {}
+    for bones in report.USER_BONES:
+        out = tmp_path / bones
+        assert report.main(["--model", str(model), "--split", "test", "--data", str(only),
+                            "--out", str(out), "--no-plots", "--user-bones", bones]) == 0
+        doc = json.loads((out / "metrics.json").read_text())
+        assert doc["eval"]["user_bones"] == bones
+        mpjpe[bones] = doc["takes"][0]["mpjpe_mm"]
+    assert len({round(v, 1) for v in mpjpe.values()}) == 3, mpjpe
