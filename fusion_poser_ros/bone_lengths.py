@@ -11,8 +11,8 @@ the skeleton's joints (docs/ros.md, "A tape measure"):
 - ``thigh``: hip joint to knee, ``shank``: knee to ankle;
 - ``shoulder_width``: between the two shoulder joints, ``hip_width``: between the two hip
   joints (sideways, standing);
-- ``torso``: the neck joint's height above the hips joint, standing (the spine's bones
-  scaled alike); ``neck``: neck joint to head joint.
+- ``torso``: hips joint to neck joint, straight (the spine's bones scaled alike, so a
+  spine that leans keeps its lean); ``neck``: neck joint to head joint.
 """
 
 from __future__ import annotations
@@ -81,15 +81,15 @@ def measure(bones: np.ndarray) -> dict[str, float]:
     out = {n: float(np.mean([np.linalg.norm(b[_J[j]]) for j in js])) for n, js in BONES.items()}
     for n, (left, right) in WIDTHS.items():
         out[n] = float(abs(p[_J[left], 1] - p[_J[right], 1]))
-    out["torso"] = float(p[_J["Neck"], 2] - p[_J["Hips"], 2])
+    out["torso"] = float(np.linalg.norm(p[_J["Neck"]] - p[_J["Hips"]]))
     return out
 
 
 def with_lengths(bones: np.ndarray, lengths: Mapping[str, float]) -> np.ndarray:
     """``bones`` (21, 3) with the given lengths (``checked``); each bone keeps its
     direction, each width moves its two joints sideways, the torso scales the spine's
-    bones alike. ValueError for a skeleton that cannot take them (a zero-length bone, a
-    spine that does not rise)."""
+    bones alike. ValueError for a skeleton that cannot take them (a zero-length bone or
+    spine)."""
     want = checked(lengths)
     b = np.array(bones, dtype=np.float64)
     for name, joints in BONES.items():
@@ -100,11 +100,12 @@ def with_lengths(bones: np.ndarray, lengths: Mapping[str, float]) -> np.ndarray:
                     raise ValueError(f"bone_lengths.{name}: the skeleton's {j} has no length")
                 b[_J[j]] *= want[name] / n
     if "torso" in want:
-        rise = _rest(b)[_J["Neck"], 2] - _rest(b)[_J["Hips"], 2]
-        if rise < 1e-3:
-            raise ValueError("bone_lengths.torso: the skeleton's spine does not rise")
+        p = _rest(b)
+        spine = np.linalg.norm(p[_J["Neck"]] - p[_J["Hips"]])
+        if spine < 1e-3:
+            raise ValueError("bone_lengths.torso: the skeleton's spine has no length")
         for j in SPINE:
-            b[_J[j]] *= want["torso"] / rise
+            b[_J[j]] *= want["torso"] / spine
     p = _rest(b)
     for name, (left, right) in WIDTHS.items():
         if name in want:
