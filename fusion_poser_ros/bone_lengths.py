@@ -46,6 +46,12 @@ RANGES: dict[str, tuple[float, float]] = {
     "hip_width": (0.08, 0.45), "torso": (0.25, 0.90),
 }
 NAMES = tuple(RANGES)
+# What a user should measure: the long bones and the two widths. A person's torso and
+# neck curve, and the network's own reading of them was better on the validation split's
+# HDM05 actors (56.9 mm against 60.1 with the lab skeletons' torso and neck set); on the
+# test split these six alone gave 60.4 mm of source mean against 60.6 with all eight and
+# 62.7 with none (docs/results.md, "A tape measure").
+TAPE = ("upper_arm", "forearm", "thigh", "shank", "shoulder_width", "hip_width")
 
 
 def checked(lengths: Mapping[str, float], where: str = "bone_lengths") -> dict[str, float]:
@@ -74,15 +80,15 @@ def _rest(bones: np.ndarray) -> np.ndarray:
     return p
 
 
-def measure(bones: np.ndarray) -> dict[str, float]:
-    """The lengths of ``bones`` (21, 3), both sides averaged: what a tape gives."""
+def measure(bones: np.ndarray, names=NAMES) -> dict[str, float]:
+    """The lengths ``names`` of ``bones`` (21, 3), both sides averaged: what a tape gives."""
     b = np.asarray(bones, dtype=np.float64)
     p = _rest(b)
     out = {n: float(np.mean([np.linalg.norm(b[_J[j]]) for j in js])) for n, js in BONES.items()}
     for n, (left, right) in WIDTHS.items():
         out[n] = float(abs(p[_J[left], 1] - p[_J[right], 1]))
     out["torso"] = float(np.linalg.norm(p[_J["Neck"]] - p[_J["Hips"]]))
-    return out
+    return {n: out[n] for n in names}
 
 
 def with_lengths(bones: np.ndarray, lengths: Mapping[str, float]) -> np.ndarray:

@@ -95,3 +95,10 @@ def test_estimator_puts_the_lengths_on_its_bones(lab_bones):
     est = Estimator(tape, bones=given)
     assert bone_lengths.measure(est.bones) == pytest.approx(want)
     np.testing.assert_allclose(est.bones, bone_lengths.with_lengths(given, want))
+
+
+def test_a_tape_measures_the_six_lengths_a_user_is_asked_for(lab_bones):
+    got = bone_lengths.measure(lab_bones["cmu"], bone_lengths.TAPE)
+    assert tuple(got) == bone_lengths.TAPE
+    assert got == pytest.approx({k: bone_lengths.measure(lab_bones["cmu"])[k]
+                                 for k in bone_lengths.TAPE})

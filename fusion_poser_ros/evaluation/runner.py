@@ -62,9 +62,9 @@ class EvalConfig:
     bones: tuple[tuple[str, float], ...] = ()
     # The bones of the estimator's rigid skeleton: "config" as its settings say
     # (skeleton.bones: measured at calibration), "take" the take's own skeleton (a user
-    # who measured their bones: the estimator's bones_file), "tape" the lengths a tape
-    # gives of the take's skeleton (bone_lengths.measure) set onto the configured bones
-    # (skeleton.bone_lengths).
+    # who measured their bones: the estimator's bones_file), "tape" the lengths a user
+    # measures with a tape (bone_lengths.TAPE) of the take's skeleton set onto the
+    # configured bones (skeleton.bone_lengths).
     user_bones: str = "config"
     # Input groups the network gets held neutral (runtime/input_blanking.py): what it
     # gets from each input.
@@ -212,7 +212,8 @@ def evaluate_take(ref, cfg: EvalConfig) -> tuple[dict, dict]:
             est_settings.calibration, standing_height_m=standing))
     if cfg.user_bones == "tape":
         est_settings = est_settings.replaced(skeleton=dataclasses.replace(
-            est_settings.skeleton, bone_lengths=bone_lengths.measure(take.offsets)))
+            est_settings.skeleton,
+            bone_lengths=bone_lengths.measure(take.offsets, bone_lengths.TAPE)))
     est = Estimator(est_settings, model=cfg.model,
                     bones=take.offsets if cfg.user_bones == "take" else None)
     if cfg.blank:
