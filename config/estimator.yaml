@@ -73,6 +73,14 @@ skeleton:
   bones: network                 # without a bone file: the network's reading of the body
                                  # at calibration | standing_height (default body, scaled)
   bones_file: null               # the user's measured bones, YAML joint -> [x, y, z] m
+  # Lengths measured on the user with a tape, metres, set onto the bones above (the file's
+  # or the network's reading): upper_arm, forearm, thigh, shank, shoulder_width,
+  # hip_width (and torso, neck; bone_lengths.py says from which joint to which). The six
+  # on the test split: source mean 62.7 -> 60.4 mm (HDM05 81.8 -> 75.7, CMU 61.5 -> 60.5),
+  # validation unchanged (docs/results.md, "A tape measure"). E.g.
+  # {upper_arm: 0.30, forearm: 0.26, thigh: 0.44, shank: 0.43, shoulder_width: 0.38,
+  #  hip_width: 0.18}
+  bone_lengths: {}
   # Sites whose bone takes its IMU's calibrated orientation instead of P2's. Head and
   # hands end a chain, so no position moves: on the validation split the joint angle
   # error went 13.9 -> 12.5 deg (low poses 27.3 -> 22.2), MPJPE unchanged. The shanks as
