@@ -375,13 +375,19 @@ def urdf_xml(bone_offsets: np.ndarray | None = None, prefix: str = "",
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
 
 
+def rest_positions(bone_offsets: np.ndarray | None = None) -> np.ndarray:
+    """Joint positions (21, 3) in the rest pose (every rotation identity), Hips at 0."""
+    off = checked_offsets(bone_offsets)
+    p = np.zeros((skeleton.NUM_JOINTS, 3))
+    for j in range(1, skeleton.NUM_JOINTS):
+        p[j] = p[skeleton.PARENTS[j]] + off[j]
+    return p
+
+
 def rest_height(bone_offsets: np.ndarray | None = None, eye_above_head_m: float = 0.08) -> float:
     """Height of the eyes (head joint + ``eye_above_head_m``) above the lowest joint in the
     rest pose: what a head tracker reads standing upright (calibration's standing height)."""
-    off = checked_offsets(bone_offsets)
-    p = np.zeros((skeleton.NUM_JOINTS, 3))
-    for j in range(1, skeleton.NUM_JOINTS):     # rest pose: every rotation identity
-        p[j] = p[skeleton.PARENTS[j]] + off[j]
+    p = rest_positions(bone_offsets)
     return float(p[skeleton.JOINT_INDEX["Head"], 2] + eye_above_head_m - p[:, 2].min())
 
 

@@ -23,6 +23,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from . import skeleton
+from .body_model import rest_positions
 
 _J = skeleton.JOINT_INDEX
 # A length: the offset of these joints (from their parents).
@@ -73,17 +74,10 @@ def checked(lengths: Mapping[str, float], where: str = "bone_lengths") -> dict[s
     return out
 
 
-def _rest(bones: np.ndarray) -> np.ndarray:
-    p = np.zeros((skeleton.NUM_JOINTS, 3))
-    for j in range(1, skeleton.NUM_JOINTS):
-        p[j] = p[skeleton.PARENTS[j]] + bones[j]
-    return p
-
-
 def measure(bones: np.ndarray, names=NAMES) -> dict[str, float]:
     """The lengths ``names`` of ``bones`` (21, 3), both sides averaged: what a tape gives."""
     b = np.asarray(bones, dtype=np.float64)
-    p = _rest(b)
+    p = rest_positions(b)
     out = {n: float(np.mean([np.linalg.norm(b[_J[j]]) for j in js])) for n, js in BONES.items()}
     for n, (left, right) in WIDTHS.items():
         out[n] = float(abs(p[_J[left], 1] - p[_J[right], 1]))
@@ -106,13 +100,13 @@ def with_lengths(bones: np.ndarray, lengths: Mapping[str, float]) -> np.ndarray:
                     raise ValueError(f"bone_lengths.{name}: the skeleton's {j} has no length")
                 b[_J[j]] *= want[name] / n
     if "torso" in want:
-        p = _rest(b)
+        p = rest_positions(b)
         spine = np.linalg.norm(p[_J["Neck"]] - p[_J["Hips"]])
         if spine < 1e-3:
             raise ValueError("bone_lengths.torso: the skeleton's spine has no length")
         for j in SPINE:
             b[_J[j]] *= want["torso"] / spine
-    p = _rest(b)
+    p = rest_positions(b)
     for name, (left, right) in WIDTHS.items():
         if name in want:
             half = (want[name] - abs(p[_J[left], 1] - p[_J[right], 1])) / 2
